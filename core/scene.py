@@ -1,0 +1,99 @@
+"""The types of the core/add-on contract: what a caller asks for and what generation returns.
+
+Everything is numpy in model space (Y up, metres, 30 fps, person 1 starts facing +Z).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+MIN_SECONDS = 1.0
+MAX_SECONDS = 10.0  # the model is trained on crops of at most 300 frames (10 s at 30 fps)
+
+
+class GenerationError(Exception):
+    """Base of every error a user can act on; its message is meant to be shown as is."""
+
+
+class InvalidInput(GenerationError):
+    """A request that cannot be generated: empty text, length out of range, unusable path."""
+
+
+class CheckpointMismatch(GenerationError):
+    """The checkpoint file does not belong to this version of the model."""
+
+
+class Cancelled(GenerationError):
+    """The caller's cancel flag was raised; nothing was returned."""
+
+
+@dataclass
+class Placement:
+    """Where a person stands at its first frame: ground position (x, z) and heading.
+
+    ``heading`` is in radians about +Y; 0 faces +Z, pi/2 faces +X.
+    """
+
+    x: float = 0.0
+    z: float = 0.0
+    heading: float = 0.0
+
+
+@dataclass
+class PersonSpec:
+    """One person to generate.
+
+    ``path`` is an optional [frames, 2] array of pelvis ground targets (x, z) in the shared world
+    frame; rows of NaN are unconstrained. ``placement`` overrides where the person starts.
+    """
+
+    text: str
+    frames: int
+    path: Optional[np.ndarray] = None
+    placement: Optional[Placement] = None
+    seed: Optional[int] = None
+
+
+@dataclass
+class SamplerSettings:
+    steps: int = 50
+    guidance_scale: float = 3.5
+    seed: int = 0
+    eta: float = 0.0
+    explicit_control: bool = True  # gradient steps toward path targets inside every DDIM step
+    implicit_control: bool = True  # the trained control branch, where the checkpoint has one
+    control_strength: float = 1.0
+
+
+@dataclass
+class PersonMotion:
+    """One generated person in the shared world frame.
+
+    positions [F, 22, 3]; rotations [F, 22, 3, 3] local to the parent (joint 0: the pelvis in
+    world); root_translation [F, 3] pelvis position; contacts [F, 4] (left ankle, left toe, right
+    ankle, right toe) in 0..1; offsets [22, 3] the rest offsets that make
+    ``forward_kinematics(rotations, root_translation, offsets) == positions``.
+    """
+
+    text: str
+    positions: np.ndarray
+    rotations: np.ndarray
+    root_translation: np.ndarray
+    contacts: np.ndarray
+    offsets: np.ndarray
+    fps: int = 30
+
+
+# progress(person_index, person_count, step, step_count); person_index counts from 0.
+ProgressCallback = Callable[[int, int, int, int], None]
+CancelFlag = Callable[[], bool]
+
+
+@dataclass
+class SceneRequest:
+    people: list[PersonSpec]
+    interaction_text: str = ""
+    settings: SamplerSettings = field(default_factory=SamplerSettings)

@@ -1,0 +1,143 @@
+"""The canonical 22-joint body every source skeleton is mapped onto (SMPL's first 22 joints).
+
+Model space: Y up, metres, 30 frames per second, a person in rest pose faces +Z with the left
+side at +X. Blender space is Z up; the map is Blender (x, y, z) = model (x, -z, y).
+
+The rest pose is a T-pose. Bone lengths are the medians measured on the mapped Bandai-Namco
+skeleton (``python -m core.data measure-skeleton`` prints them); directions are the ideal
+T-pose except the branch bones (hips, collars, toes), whose directions are measured too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+JOINT_NAMES = (
+    "pelvis",
+    "left_hip",
+    "right_hip",
+    "spine1",
+    "left_knee",
+    "right_knee",
+    "spine2",
+    "left_ankle",
+    "right_ankle",
+    "spine3",
+    "left_foot",
+    "right_foot",
+    "neck",
+    "left_collar",
+    "right_collar",
+    "head",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+)
+NUM_JOINTS = len(JOINT_NAMES)
+JOINT_INDEX = {name: i for i, name in enumerate(JOINT_NAMES)}
+
+PARENTS = (-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19)
+
+# The kinematic chains of the reference (§1.2); the bone-length loss walks them.
+KINEMATIC_CHAINS = (
+    (0, 2, 5, 8, 11),
+    (0, 1, 4, 7, 10),
+    (0, 3, 6, 9, 12, 15),
+    (9, 14, 17, 19, 21),
+    (9, 13, 16, 18, 20),
+)
+BONES = tuple((p, c) for chain in KINEMATIC_CHAINS for p, c in zip(chain[:-1], chain[1:]))
+
+LEFT_CHAIN = (1, 4, 7, 10, 13, 16, 18, 20)
+RIGHT_CHAIN = (2, 5, 8, 11, 14, 17, 19, 21)
+MIRROR_INDEX = tuple(
+    {**{l: r for l, r in zip(LEFT_CHAIN, RIGHT_CHAIN)}, **{r: l for l, r in zip(LEFT_CHAIN, RIGHT_CHAIN)}}.get(
+        j, j
+    )
+    for j in range(NUM_JOINTS)
+)
+
+# Feet as the representation orders its contact channels: left ankle, left toe, right ankle, right toe.
+FOOT_JOINTS = (7, 10, 8, 11)
+FOOT_HEIGHT_THRESHOLDS = (0.12, 0.05, 0.12, 0.05)
+FOOT_VELOCITY_THRESHOLD = 0.001  # squared metres per frame
+FACE_JOINTS = (2, 1, 17, 16)  # right hip, left hip, right shoulder, left shoulder
+HEAD = 15
+PELVIS = 0
+
+# Joints that have more than one child get their rotation from a frame spanned by two child
+# directions; all other rotations are the shortest arc from the rest bone to the posed bone.
+CHILDREN = tuple(tuple(c for c, p in enumerate(PARENTS) if p == j) for j in range(NUM_JOINTS))
+
+# Rest offsets (child position minus parent position) in metres, model space, T-pose.
+# Measured on Bandai-Namco datasets 1+2 (see module docstring).
+REST_OFFSETS = np.array(
+    [
+        [0.0, 0.0, 0.0],
+        [0.09, -0.06, 0.0],
+        [-0.09, -0.06, 0.0],
+        [0.0, 0.10, 0.0],
+        [0.0, -0.40, 0.0],
+        [0.0, -0.40, 0.0],
+        [0.0, 0.09, 0.0],
+        [0.0, -0.40, 0.0],
+        [0.0, -0.40, 0.0],
+        [0.0, 0.09, 0.0],
+        [0.0, -0.06, 0.13],
+        [0.0, -0.06, 0.13],
+        [0.0, 0.16, 0.0],
+        [0.04, 0.13, 0.0],
+        [-0.04, 0.13, 0.0],
+        [0.0, 0.07, 0.0],
+        [0.12, 0.0, 0.0],
+        [-0.12, 0.0, 0.0],
+        [0.27, 0.0, 0.0],
+        [-0.27, 0.0, 0.0],
+        [0.25, 0.0, 0.0],
+        [-0.25, 0.0, 0.0],
+    ],
+    dtype=np.float64,
+)
+
+
+def rest_positions(offsets: np.ndarray = REST_OFFSETS) -> np.ndarray:
+    """Global joint positions [22, 3] of the rest pose with the pelvis at the origin."""
+    out = np.zeros((NUM_JOINTS, 3))
+    for j in range(1, NUM_JOINTS):
+        out[j] = out[PARENTS[j]] + offsets[j]
+    return out
+
+
+def rest_pelvis_height(offsets: np.ndarray = REST_OFFSETS) -> float:
+    """Height of the pelvis above the lowest joint when standing in the rest pose."""
+    return float(-rest_positions(offsets)[:, 1].min())
+
+
+def bone_lengths(positions: np.ndarray) -> np.ndarray:
+    """Per-joint distance to the parent, [..., 22] (0 for the pelvis)."""
+    parents = np.array(PARENTS[1:])
+    lengths = np.linalg.norm(positions[..., 1:, :] - positions[..., parents, :], axis=-1)
+    return np.concatenate([np.zeros(lengths.shape[:-1] + (1,)), lengths], axis=-1)
+
+
+def scaled_offsets(lengths: np.ndarray) -> np.ndarray:
+    """Rest offsets with the canonical directions and the given per-joint bone lengths."""
+    directions = REST_OFFSETS / np.maximum(np.linalg.norm(REST_OFFSETS, axis=-1, keepdims=True), 1e-9)
+    return directions * np.asarray(lengths, dtype=np.float64)[:, None]
+
+
+# Axis conventions: one place for the model <-> Blender map.
+MODEL_TO_BLENDER = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+
+def model_to_blender(points: np.ndarray) -> np.ndarray:
+    """Blender (x, y, z) = model (x, -z, y) for points or vectors [..., 3]."""
+    return np.asarray(points) @ MODEL_TO_BLENDER.T
+
+
+def blender_to_model(points: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`model_to_blender`."""
+    return np.asarray(points) @ MODEL_TO_BLENDER
