@@ -11,7 +11,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import layout
-from .rotations import frame_from_vectors, heading_of, matrix_to_6d, normalize, shortest_arc, sixd_to_matrix, y_rotation
+from .rotations import (
+    frame_from_vectors,
+    heading_of,
+    matrix_to_6d,
+    normalize,
+    shortest_arc,
+    sixd_to_matrix,
+    y_rotation,
+)
 from .skeleton import (
     CHILDREN,
     FOOT_HEIGHT_THRESHOLDS,
@@ -113,7 +121,9 @@ def inverse_kinematics(positions: np.ndarray, offsets: np.ndarray = REST_OFFSETS
     return local
 
 
-def forward_kinematics(rotations: np.ndarray, root: np.ndarray, offsets: np.ndarray = REST_OFFSETS) -> np.ndarray:
+def forward_kinematics(
+    rotations: np.ndarray, root: np.ndarray, offsets: np.ndarray = REST_OFFSETS
+) -> np.ndarray:
     """Global positions [T, 22, 3] from local rotations [T, 22, 3, 3] and root positions [T, 3]."""
     T = rotations.shape[0]
     world = np.empty_like(rotations)
@@ -264,7 +274,9 @@ class Normalizer:
     @classmethod
     def fit(cls, features: list[np.ndarray]) -> Normalizer:
         """Statistics over the frames of all clips, each counted with its mirror image."""
-        stacked = np.concatenate([np.concatenate([f, mirror_features(f)]) for f in features]).astype(np.float64)
+        stacked = np.concatenate([np.concatenate([f, mirror_features(f)]) for f in features]).astype(
+            np.float64
+        )
         return cls(stacked.mean(0), stacked.std(0))
 
     def _stats(self, like):

@@ -5,8 +5,8 @@ Everything is numpy in model space (Y up, metres, 30 fps, person 1 starts facing
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable, Optional
 
 import numpy as np
 
@@ -52,9 +52,9 @@ class PersonSpec:
 
     text: str
     frames: int
-    path: Optional[np.ndarray] = None
-    placement: Optional[Placement] = None
-    seed: Optional[int] = None
+    path: np.ndarray | None = None
+    placement: Placement | None = None
+    seed: int | None = None
 
 
 @dataclass

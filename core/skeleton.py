@@ -53,12 +53,8 @@ BONES = tuple((p, c) for chain in KINEMATIC_CHAINS for p, c in zip(chain[:-1], c
 
 LEFT_CHAIN = (1, 4, 7, 10, 13, 16, 18, 20)
 RIGHT_CHAIN = (2, 5, 8, 11, 14, 17, 19, 21)
-MIRROR_INDEX = tuple(
-    {**{l: r for l, r in zip(LEFT_CHAIN, RIGHT_CHAIN)}, **{r: l for l, r in zip(LEFT_CHAIN, RIGHT_CHAIN)}}.get(
-        j, j
-    )
-    for j in range(NUM_JOINTS)
-)
+_SWAP = {**dict(zip(LEFT_CHAIN, RIGHT_CHAIN)), **dict(zip(RIGHT_CHAIN, LEFT_CHAIN))}
+MIRROR_INDEX = tuple(_SWAP.get(j, j) for j in range(NUM_JOINTS))
 
 # Feet as the representation orders its contact channels: left ankle, left toe, right ankle, right toe.
 FOOT_JOINTS = (7, 10, 8, 11)

@@ -1,0 +1,551 @@
+"""BVH motion files: read, write and forward kinematics, in pure numpy.
+
+Written for the BVH found in the wild, not one exporter's dialect: ``.bvh`` or gzip-compressed
+``.bvh.gz`` (detected by its magic bytes), any whitespace and line endings, any subset and order
+of channels per joint, several roots, and End Sites kept so a written file matches its source.
+
+Semantics (the ones Blender's importer and the common exporters agree on):
+
+- the local rotation of a joint is the product of its rotation channels in the listed order,
+  in degrees, intrinsic: ``Zrotation Xrotation Yrotation`` means ``R = Rz @ Rx @ Ry``;
+- the local translation is the joint's OFFSET, except that position channels REPLACE the
+  matching OFFSET components (Bandai-Namco puts 6 channels on every joint, and the OFFSET in
+  such files is just one frame's value);
+- global rotation = parent global rotation @ local rotation; global position = parent position +
+  parent global rotation @ local translation.
+
+Units and axes are whatever the file holds; mapping onto the canonical body (and metres) is the
+job of :mod:`core.joint_maps`.
+"""
+
+from __future__ import annotations
+
+import gzip
+import re
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .skeleton import JOINT_NAMES, PARENTS, REST_OFFSETS
+
+POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
+ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
+_AXIS = {"x": 0, "y": 1, "z": 2}
+
+
+class BVHError(ValueError):
+    """A BVH file that cannot be read, with a message that says where and why."""
+
+
+def _channel_kind(channel: str) -> tuple[str, int]:
+    """('position' | 'rotation' | 'other', axis) of a channel name, case-insensitively."""
+    low = channel.lower()
+    if len(low) > 1 and low[0] in _AXIS:
+        if low[1:] == "position":
+            return "position", _AXIS[low[0]]
+        if low[1:] == "rotation":
+            return "rotation", _AXIS[low[0]]
+    return "other", -1
+
+
+@dataclass
+class Clip:
+    """One BVH file: the skeleton and the raw motion values exactly as the file holds them.
+
+    Joints are in file (depth-first) order, so ``parents[j] < j``; roots have parent -1.
+    ``channels[j]`` lists joint j's channel names in file order and ``motion[:, k]`` holds the
+    k-th channel of the file (joint 0's channels first). ``end_sites[j]`` is the End Site offset
+    under joint j (the first, where a file has several).
+    """
+
+    names: list[str]
+    parents: np.ndarray
+    offsets: np.ndarray
+    channels: list[list[str]]
+    end_sites: dict[int, np.ndarray] = field(default_factory=dict)
+    frame_time: float = 1.0 / 30.0
+    motion: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+
+    def __post_init__(self) -> None:
+        self.parents = np.asarray(self.parents, dtype=np.int64)
+        self.offsets = np.asarray(self.offsets, dtype=np.float64).reshape(-1, 3)
+        self.motion = np.asarray(self.motion, dtype=np.float64).reshape(-1, self.num_channels)
+        self.end_sites = {
+            int(j): np.asarray(o, dtype=np.float64).reshape(3) for j, o in self.end_sites.items()
+        }
+        n = len(self.names)
+        if not (len(self.parents) == len(self.offsets) == len(self.channels) == n):
+            raise BVHError("names, parents, offsets and channels must have one entry per joint")
+        for j, p in enumerate(self.parents):
+            if not (-1 <= p < j):
+                raise BVHError(f"joint {j} ({self.names[j]}) has parent {p}; parents must come first")
+
+    # -- sizes and lookup ------------------------------------------------------------------------
+
+    @property
+    def num_joints(self) -> int:
+        return len(self.names)
+
+    @property
+    def num_channels(self) -> int:
+        return sum(len(c) for c in self.channels)
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.motion.shape[0])
+
+    @property
+    def fps(self) -> float:
+        return 1.0 / self.frame_time
+
+    @property
+    def channel_starts(self) -> np.ndarray:
+        """Column of ``motion`` where each joint's channels begin, [J]."""
+        counts = np.array([len(c) for c in self.channels], dtype=np.int64)
+        return np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+
+    def index(self, name: str) -> int:
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"no joint named {name!r} in this clip") from None
+
+    def children(self, joint: int) -> list[int]:
+        return [int(c) for c in np.flatnonzero(self.parents == joint)]
+
+    # -- forward kinematics ----------------------------------------------------------------------
+
+    def local_rotations(self) -> np.ndarray:
+        """Local rotation matrices [F, J, 3, 3] from the rotation channels (identity where none)."""
+        F, J = self.num_frames, self.num_joints
+        starts = self.channel_starts
+        per_joint = []  # per joint: (motion column, axis) of each rotation channel, in file order
+        for j, chans in enumerate(self.channels):
+            kinds = [_channel_kind(c) for c in chans]
+            per_joint.append(
+                [(starts[j] + k, axis) for k, (kind, axis) in enumerate(kinds) if kind == "rotation"]
+            )
+        depth = max((len(r) for r in per_joint), default=0)
+        out = np.broadcast_to(np.eye(3), (F, J, 3, 3)).copy()
+        if depth == 0 or F == 0:
+            return out
+        # Pad every joint to the same number of rotation factors (padding = 0 degrees about X),
+        # so one batched product covers all joints whatever their channel orders.
+        columns = np.zeros((J, depth), dtype=np.int64)
+        axes = np.zeros((J, depth), dtype=np.int64)
+        used = np.zeros((J, depth), dtype=bool)
+        for j, rots in enumerate(per_joint):
+            for k, (col, axis) in enumerate(rots):
+                columns[j, k], axes[j, k], used[j, k] = col, axis, True
+        angles = np.where(used, np.deg2rad(self.motion[:, columns]), 0.0)  # [F, J, depth]
+        for k in range(depth):
+            factor = _axis_rotations(angles[:, :, k], axes[:, k])
+            out = factor if k == 0 else out @ factor
+        return out
+
+    def local_translations(self) -> np.ndarray:
+        """Local translations [F, J, 3]: OFFSET with position channels replacing their components."""
+        F = self.num_frames
+        out = np.broadcast_to(self.offsets, (F, self.num_joints, 3)).copy()
+        starts = self.channel_starts
+        for j, chans in enumerate(self.channels):
+            for k, c in enumerate(chans):
+                kind, axis = _channel_kind(c)
+                if kind == "position":
+                    out[:, j, axis] = self.motion[:, starts[j] + k]
+        return out
+
+    def local_transforms(self) -> tuple[np.ndarray, np.ndarray]:
+        """(local rotations [F, J, 3, 3], local translations [F, J, 3])."""
+        return self.local_rotations(), self.local_translations()
+
+    def global_transforms(self) -> tuple[np.ndarray, np.ndarray]:
+        """(global rotations [F, J, 3, 3], global positions [F, J, 3]) by forward kinematics.
+
+        Vectorised over frames, and over all joints at the same depth of the tree.
+        """
+        rot, trans = self.local_transforms()
+        grot = rot.copy()
+        gpos = trans.copy()
+        for level in _depth_levels(self.parents)[1:]:
+            par = self.parents[level]
+            gpos[:, level] = gpos[:, par] + np.einsum("fjab,fjb->fja", grot[:, par], trans[:, level])
+            grot[:, level] = grot[:, par] @ rot[:, level]
+        return grot, gpos
+
+    def global_positions(self) -> np.ndarray:
+        """World positions of the joints, [F, J, 3], in file units."""
+        return self.global_transforms()[1]
+
+    def global_rotations(self) -> np.ndarray:
+        """World rotations of the joints, [F, J, 3, 3]."""
+        return self.global_transforms()[0]
+
+    def end_site_positions(self) -> dict[int, np.ndarray]:
+        """World positions [F, 3] of each End Site, keyed by the joint it hangs from."""
+        grot, gpos = self.global_transforms()
+        return {j: gpos[:, j] + grot[:, j] @ off for j, off in self.end_sites.items()}
+
+    # -- editing ---------------------------------------------------------------------------------
+
+    def with_frames(self, frames: slice | np.ndarray) -> Clip:
+        """A copy that keeps only the given frames (a slice or an index array)."""
+        return Clip(
+            names=list(self.names),
+            parents=self.parents.copy(),
+            offsets=self.offsets.copy(),
+            channels=[list(c) for c in self.channels],
+            end_sites={j: o.copy() for j, o in self.end_sites.items()},
+            frame_time=self.frame_time,
+            motion=self.motion[frames].copy(),
+        )
+
+
+def _depth_levels(parents: np.ndarray) -> list[np.ndarray]:
+    """Joint indices grouped by depth in the tree (roots first)."""
+    depth = np.zeros(len(parents), dtype=np.int64)
+    for j, p in enumerate(parents):
+        depth[j] = 0 if p < 0 else depth[p] + 1
+    return [np.flatnonzero(depth == d) for d in range(int(depth.max(initial=-1)) + 1)]
+
+
+def _axis_rotations(angles: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """Rotation matrices [..., J, 3, 3] by ``angles`` [..., J] (radians) about axes [J] (0, 1, 2)."""
+    c, s = np.cos(angles), np.sin(angles)
+    out = np.zeros(angles.shape + (3, 3))
+    for axis in range(3):
+        sel = axes == axis
+        if not sel.any():
+            continue
+        i, k = (axis + 1) % 3, (axis + 2) % 3
+        cs, ss = c[..., sel], s[..., sel]
+        block = np.zeros(cs.shape + (3, 3))
+        block[..., axis, axis] = 1.0
+        block[..., i, i] = cs
+        block[..., k, k] = cs
+        block[..., i, k] = -ss
+        block[..., k, i] = ss
+        out[..., sel, :, :] = block
+    return out
+
+
+# -- Euler angles --------------------------------------------------------------------------------
+
+
+def _parse_order(order: str) -> tuple[int, int, int]:
+    axes = tuple(_AXIS.get(ch, -1) for ch in order.lower())
+    if len(axes) != 3 or sorted(axes) != [0, 1, 2]:
+        raise ValueError(f"rotation order must be a permutation of XYZ, not {order!r}")
+    return axes  # type: ignore[return-value]
+
+
+def euler_to_matrix(angles: np.ndarray, order: str = "ZXY", degrees: bool = True) -> np.ndarray:
+    """Matrices [..., 3, 3] from Euler angles [..., 3] applied intrinsically in ``order``.
+
+    ``angles[..., 0]`` is the angle about ``order[0]``: R = R_order[0] @ R_order[1] @ R_order[2].
+    """
+    angles = np.asarray(angles, dtype=np.float64)
+    if degrees:
+        angles = np.deg2rad(angles)
+    out = None
+    for k, axis in enumerate(_parse_order(order)):
+        factor = _axis_rotations(angles[..., k : k + 1], np.array([axis]))[..., 0, :, :]
+        out = factor if out is None else out @ factor
+    return out
+
+
+def matrix_to_euler(matrices: np.ndarray, order: str = "ZXY", degrees: bool = True) -> np.ndarray:
+    """Euler angles [..., 3] (inverse of :func:`euler_to_matrix`), middle angle in [-90, 90].
+
+    At gimbal lock (middle angle at +-90 degrees) the last angle is set to 0.
+    """
+    R = np.asarray(matrices, dtype=np.float64)
+    i, j, k = _parse_order(order)
+    # s = +1 for cyclic orders (XYZ, YZX, ZXY), -1 for the others.
+    s = 1.0 if (j - i) % 3 == 1 else -1.0
+    sin_b = np.clip(s * R[..., i, k], -1.0, 1.0)
+    b = np.arcsin(sin_b)
+    a = np.arctan2(-s * R[..., j, k], R[..., k, k])
+    c = np.arctan2(-s * R[..., i, j], R[..., i, i])
+    locked = np.abs(sin_b) > 1.0 - 1e-12
+    if np.any(locked):
+        a = np.where(locked, np.arctan2(s * R[..., k, j], R[..., j, j]), a)
+        c = np.where(locked, 0.0, c)
+    out = np.stack([a, b, c], axis=-1)
+    return np.rad2deg(out) if degrees else out
+
+
+# -- reading -------------------------------------------------------------------------------------
+
+
+def _read_text(path: Path) -> str:
+    raw = path.read_bytes()
+    if raw[:2] == b"\x1f\x8b":
+        raw = gzip.decompress(raw)
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        return raw.decode("latin-1")
+
+
+def _float(token: str, what: str) -> float:
+    try:
+        return float(token)
+    except ValueError:
+        raise BVHError(f"{what}: expected a number, found {token!r}") from None
+
+
+def _parse_hierarchy(tokens: list[str], path: Path):
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[list[float]] = []
+    channels: list[list[str]] = []
+    end_sites: dict[int, np.ndarray] = {}
+    stack: list[int] = []  # open joints; -2 marks an open End Site
+    pos = 0
+
+    def need(n: int, what: str) -> list[str]:
+        if pos + n > len(tokens):
+            raise BVHError(f"{path.name}: file ends inside the HIERARCHY ({what})")
+        return tokens[pos : pos + n]
+
+    while pos < len(tokens):
+        tok = tokens[pos]
+        key = tok.upper()
+        if key in ("ROOT", "JOINT"):
+            pos += 1
+            start = pos
+            while pos < len(tokens) and tokens[pos] != "{":
+                pos += 1
+            name = " ".join(tokens[start:pos])
+            if not name:
+                raise BVHError(f"{path.name}: {tok} without a name")
+            if key == "JOINT" and not stack:
+                raise BVHError(f"{path.name}: JOINT {name} outside any ROOT")
+            if stack and stack[-1] == -2:
+                raise BVHError(f"{path.name}: JOINT {name} inside an End Site")
+            parents.append(stack[-1] if stack else -1)
+            names.append(name)
+            offsets.append([0.0, 0.0, 0.0])
+            channels.append([])
+            stack.append(len(names) - 1)
+            pos += 1  # the "{"
+        elif key == "END":
+            need(2, "End Site")
+            if not stack or stack[-1] < 0:
+                raise BVHError(f"{path.name}: End Site outside a joint")
+            owner = stack[-1]
+            pos += 2  # "End" "Site"
+            if pos >= len(tokens) or tokens[pos] != "{":
+                raise BVHError(f"{path.name}: End Site of {names[owner]} is not followed by '{{'")
+            pos += 1
+            if pos < len(tokens) and tokens[pos].upper() == "OFFSET":
+                vals = need(4, "End Site OFFSET")[1:]
+                if owner not in end_sites:
+                    end_sites[owner] = np.array(
+                        [_float(v, f"End Site OFFSET of {names[owner]}") for v in vals]
+                    )
+                pos += 4
+            elif owner not in end_sites:
+                end_sites[owner] = np.zeros(3)
+            stack.append(-2)
+        elif key == "OFFSET":
+            if not stack or stack[-1] < 0:
+                raise BVHError(f"{path.name}: OFFSET outside a joint")
+            vals = need(4, "OFFSET")[1:]
+            offsets[stack[-1]] = [_float(v, f"OFFSET of {names[stack[-1]]}") for v in vals]
+            pos += 4
+        elif key == "CHANNELS":
+            if not stack or stack[-1] < 0:
+                raise BVHError(f"{path.name}: CHANNELS outside a joint")
+            count_tok = need(2, "CHANNELS")[1]
+            if not count_tok.isdigit():
+                raise BVHError(f"{path.name}: CHANNELS of {names[stack[-1]]} has count {count_tok!r}")
+            count = int(count_tok)
+            channels[stack[-1]] = need(2 + count, "CHANNELS")[2:]
+            pos += 2 + count
+        elif tok == "}":
+            if not stack:
+                raise BVHError(f"{path.name}: unbalanced '}}' in the HIERARCHY")
+            stack.pop()
+            pos += 1
+        elif tok == "{":
+            raise BVHError(f"{path.name}: unexpected '{{' in the HIERARCHY")
+        else:
+            raise BVHError(f"{path.name}: unexpected {tok!r} in the HIERARCHY")
+    if stack:
+        raise BVHError(f"{path.name}: HIERARCHY ends with {len(stack)} unclosed '{{'")
+    if not names:
+        raise BVHError(f"{path.name}: no ROOT in the HIERARCHY")
+    return names, parents, offsets, channels, end_sites
+
+
+_FRAMES = re.compile(r"^\s*Frames\s*:?\s*(\S+)\s*$", re.IGNORECASE | re.MULTILINE)
+_FRAME_TIME = re.compile(r"^\s*Frame\s*Time\s*:?\s*(\S+)\s*$", re.IGNORECASE | re.MULTILINE)
+
+
+def read(path: str | Path, frame_time: float | None = None) -> Clip:
+    """Read a ``.bvh`` or ``.bvh.gz`` file.
+
+    ``frame_time`` (seconds) overrides the file's ``Frame Time`` header, for files known to lie.
+    A ``Frames`` header that disagrees with the data is ignored with a warning (the data wins).
+    """
+    path = Path(path)
+    text = _read_text(path)
+    head, sep, tail = _split_motion(text)
+    tokens = head.split()
+    if not tokens or tokens[0].upper() != "HIERARCHY":
+        raise BVHError(f"{path.name}: not a BVH file (it does not start with HIERARCHY)")
+    names, parents, offsets, channels, end_sites = _parse_hierarchy(tokens[1:], path)
+    if not sep:
+        raise BVHError(f"{path.name}: no MOTION section")
+    lines = tail.split("\n")
+    header_frames = header_time = None
+    body_start = 0
+    for n, line in enumerate(lines[:10]):
+        if m := _FRAMES.match(line):
+            header_frames = m.group(1)
+            body_start = n + 1
+        elif m := _FRAME_TIME.match(line):
+            header_time = m.group(1)
+            body_start = n + 1
+    if frame_time is None:
+        if header_time is None:
+            raise BVHError(f"{path.name}: no 'Frame Time' line; pass frame_time=")
+        frame_time = _float(header_time, f"{path.name}: Frame Time")
+    if not (np.isfinite(frame_time) and frame_time > 0):
+        raise BVHError(f"{path.name}: frame time {frame_time} is not positive; pass frame_time=")
+    num_channels = sum(len(c) for c in channels)
+    body = "\n".join(lines[body_start:])
+    try:
+        values = np.array(body.split(), dtype=np.float64)
+    except ValueError as exc:
+        raise BVHError(f"{path.name}: MOTION data holds something that is not a number ({exc})") from None
+    if num_channels == 0:
+        rows = int(header_frames) if header_frames and header_frames.isdigit() else 0
+        motion = np.zeros((rows, 0))
+    else:
+        if values.size % num_channels:
+            raise BVHError(
+                f"{path.name}: MOTION has {values.size} values, not a whole number of frames of "
+                f"{num_channels} channels"
+            )
+        motion = values.reshape(-1, num_channels)
+    if header_frames is not None and header_frames.isdigit() and int(header_frames) != motion.shape[0]:
+        warnings.warn(
+            f"{path.name}: header says {header_frames} frames, data has {motion.shape[0]}; using the data",
+            stacklevel=2,
+        )
+    return Clip(names, np.array(parents), np.array(offsets), channels, end_sites, float(frame_time), motion)
+
+
+def _split_motion(text: str) -> tuple[str, str, str]:
+    m = re.search(r"(?im)^\s*MOTION\s*$", text)
+    if m is None:
+        return text, "", ""
+    return text[: m.start()], "MOTION", text[m.end() :]
+
+
+# -- writing -------------------------------------------------------------------------------------
+
+
+def _fmt(values, decimals: int) -> str:
+    return " ".join(f"{float(v):.{decimals}f}" for v in values)
+
+
+def write(path: str | Path, clip: Clip, decimals: int = 6) -> Path:
+    """Write ``clip`` as BVH (gzip-compressed when ``path`` ends in ``.gz``); returns the path.
+
+    Values are written with ``decimals`` digits after the point, so reading the file back gives
+    the clip to within half a unit of that digit.
+    """
+    path = Path(path)
+    out: list[str] = ["HIERARCHY"]
+    children = [[] for _ in clip.names]
+    for j, p in enumerate(clip.parents):
+        if p >= 0:
+            children[p].append(j)
+
+    def emit(j: int, depth: int) -> None:
+        ind = "\t" * depth
+        out.append(f"{ind}{'ROOT' if clip.parents[j] < 0 else 'JOINT'} {clip.names[j]}")
+        out.append(f"{ind}{{")
+        out.append(f"{ind}\tOFFSET {_fmt(clip.offsets[j], decimals)}")
+        out.append(f"{ind}\tCHANNELS {len(clip.channels[j])}{''.join(' ' + c for c in clip.channels[j])}")
+        for c in children[j]:
+            emit(c, depth + 1)
+        if j in clip.end_sites:
+            out.append(f"{ind}\tEnd Site")
+            out.append(f"{ind}\t{{")
+            out.append(f"{ind}\t\tOFFSET {_fmt(clip.end_sites[j], decimals)}")
+            out.append(f"{ind}\t}}")
+        out.append(f"{ind}}}")
+
+    # Joints must be in depth-first order for the motion columns to match the hierarchy.
+    order: list[int] = []
+
+    def visit(j: int) -> None:
+        order.append(j)
+        for c in children[j]:
+            visit(c)
+
+    for root in np.flatnonzero(clip.parents < 0):
+        visit(int(root))
+        emit(int(root), 0)
+    if order != list(range(clip.num_joints)):
+        raise BVHError("clip joints are not in depth-first order; BVH cannot hold them as they are")
+    out.append("MOTION")
+    out.append(f"Frames: {clip.num_frames}")
+    out.append(f"Frame Time: {clip.frame_time:.8f}")
+    if clip.num_channels:
+        row = " ".join([f"%.{decimals}f"] * clip.num_channels)
+        out.extend(row % tuple(r) for r in clip.motion.tolist())
+    data = "\n".join(out) + "\n"
+    if path.suffix.lower() == ".gz":
+        with gzip.open(path, "wt", encoding="utf-8", compresslevel=6) as f:
+            f.write(data)
+    else:
+        path.write_text(data, encoding="utf-8")
+    return path
+
+
+# -- the canonical body as a clip ----------------------------------------------------------------
+
+
+def canonical_clip(
+    rotations: np.ndarray,
+    root_translation: np.ndarray,
+    offsets: np.ndarray = REST_OFFSETS,
+    fps: float = 30.0,
+    scale: float = 100.0,
+    order: str = "ZXY",
+    names: tuple[str, ...] = JOINT_NAMES,
+) -> Clip:
+    """A BVH clip of the canonical 22-joint body from model-space motion.
+
+    ``rotations`` [F, 22, 3, 3] are local to the parent (joint 0: the pelvis in world),
+    ``root_translation`` [F, 3] is the pelvis position and ``offsets`` [22, 3] the rest offsets, all
+    in model space (Y up, metres). ``scale`` multiplies lengths (100: metres to centimetres, what
+    most BVH tools expect). The pelvis gets 6 channels, every other joint 3, in ``order``.
+    Leaves get an End Site continuing their incoming bone by half its length.
+    """
+    rotations = np.asarray(rotations, dtype=np.float64)
+    root_translation = np.asarray(root_translation, dtype=np.float64)
+    offsets = np.asarray(offsets, dtype=np.float64)
+    F, J = rotations.shape[:2]
+    if len(PARENTS) != J or rotations.shape[2:] != (3, 3):
+        raise ValueError(f"rotations must be [F, {len(PARENTS)}, 3, 3], got {rotations.shape}")
+    if root_translation.shape != (F, 3):
+        raise ValueError(f"root_translation must be [{F}, 3], got {root_translation.shape}")
+    _parse_order(order)
+    rot_channels = [f"{ax.upper()}rotation" for ax in order]
+    channels = [list(POSITION_CHANNELS) + rot_channels] + [list(rot_channels) for _ in range(J - 1)]
+    euler = matrix_to_euler(rotations, order)  # [F, J, 3]
+    motion = np.concatenate([root_translation * scale, euler.reshape(F, J * 3)], axis=1)
+    leaves = [j for j in range(J) if j not in PARENTS]
+    end_sites = {j: 0.5 * offsets[j] * scale for j in leaves}
+    clip_offsets = offsets * scale
+    clip_offsets[0] = 0.0
+    return Clip(list(names), np.array(PARENTS), clip_offsets, channels, end_sites, 1.0 / fps, motion)

@@ -1,0 +1,102 @@
+"""``python -m core.data build|stats|measure-skeleton``: the dataset cache from the command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[2]
+DEFAULT_DATA = REPO.parent / "shared" / "data"
+DEFAULT_CACHE = REPO / "cache" / "dataset"
+
+
+def progress_bar(done: int, total: int, start=[None]) -> None:  # noqa: B006 - remembers the start time
+    start[0] = start[0] or time.time()
+    width = 30
+    filled = int(width * done / max(total, 1))
+    rate = done / max(time.time() - start[0], 1e-6)
+    eta = (total - done) / max(rate, 1e-6)
+    sys.stderr.write(
+        f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} clips  {rate:.1f}/s  eta {eta:.0f}s"
+    )
+    if done == total:
+        sys.stderr.write("\n")
+    sys.stderr.flush()
+
+
+def print_statistics(manifest: dict) -> None:
+    stats = manifest["statistics"]
+    print(f"{'source':<16}{'split':<7}{'clips':>7}{'frames':>10}{'minutes':>9}")
+    for source, splits in stats.items():
+        for split, row in splits.items():
+            if "pairs" in row:
+                print(
+                    f"{source:<16}{split:<7}{row['pairs']:>7}  pairs composed from real clips"
+                )
+            else:
+                print(f"{source:<16}{split:<7}{row['clips']:>7}{row['frames']:>10}{row['minutes']:>9.1f}")
+    if manifest.get("failures"):
+        print(f"{len(manifest['failures'])} files could not be read:")
+        for clip_id, why in manifest["failures"].items():
+            print(f"  {clip_id}: {why}")
+    print(f"build time {manifest['build_seconds']} s")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m core.data", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    b = sub.add_parser("build", help="read the BVH sources and write (or resume) the cache")
+    b.add_argument("--data", type=Path, default=DEFAULT_DATA, help="the shared data folder (../shared/data)")
+    b.add_argument("--folder", type=Path, help="instead, any folder of .bvh/.bvh.gz files of your own")
+    b.add_argument("--licence", default="as given by the user", help="licence recorded for --folder clips")
+    b.add_argument("--out", type=Path, default=DEFAULT_CACHE)
+    b.add_argument("--workers", type=int, default=2)
+    b.add_argument("--synthetic-pairs", type=int, default=3000)
+    s = sub.add_parser("stats", help="print the statistics of an existing cache")
+    s.add_argument("--out", type=Path, default=DEFAULT_CACHE)
+    m = sub.add_parser("measure-skeleton", help="median bone lengths of the mapped Bandai-Namco skeleton")
+    m.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    m.add_argument("--clips", type=int, default=200)
+    args = parser.parse_args(argv)
+
+    from . import build, sources
+
+    if args.command == "build":
+        if args.folder:
+            raws = sources.folder_source(args.folder, args.licence)
+        else:
+            if not args.data.is_dir():
+                print(f"error: no data folder at {args.data} (pass --data or --folder)", file=sys.stderr)
+                return 2
+            raws = sources.shared_sources(args.data)
+        if not raws:
+            print("error: no BVH files found", file=sys.stderr)
+            return 2
+        manifest = build.build(raws, args.out, args.workers, args.synthetic_pairs, progress=progress_bar)
+        print_statistics(manifest)
+        size = sum(f.stat().st_size for f in args.out.glob("*") if f.is_file())
+        print(f"cache {args.out} ({size / 1e6:.1f} MB)")
+    elif args.command == "stats":
+        print_statistics(json.loads((args.out / "manifest.json").read_text()))
+    else:
+        from .. import motion, skeleton
+
+        raws = sources.bandai_source(args.data / "bandai-namco")[:: max(1, 2974 // args.clips)]
+        offsets = [motion.fit_offsets(build.load_positions(r.path)) for r in raws]
+        med = np.median(np.stack(offsets), axis=0)
+        # Symmetrise: left and right bones share one length and mirrored directions.
+        mirrored = med[list(skeleton.MIRROR_INDEX)] * [-1, 1, 1]
+        sym = (med + mirrored) / 2
+        print(f"# median over {len(raws)} Bandai-Namco clips, symmetrised, metres")
+        for name, row in zip(skeleton.JOINT_NAMES, sym, strict=True):
+            print(f"        [{row[0]:.4f}, {row[1]:.4f}, {row[2]:.4f}],  # {name}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,240 @@
+"""Build the dataset cache: BVH -> 22 joints in metres at 30 fps -> 262-d features, split by clip.
+
+The cache is one folder: ``features.safetensors`` (all frames, [N, 262] float32, plus the
+normaliser's mean/std) and ``manifest.json`` (clips, texts, splits, sources, licences, synthetic
+pairs, statistics). Each clip is stored in its own canonical frame; a real pair is stored in its
+lead person's frame. Per-clip results are kept in ``parts/`` so an interrupted build resumes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+from safetensors.numpy import load_file, save_file
+
+from .. import bvh, joint_maps, layout, motion
+from . import captions
+from .sources import RawClip
+
+CACHE_VERSION = 1
+ASSUMED_HEIGHT_M = 1.70  # where a file's unit is unknown, people are scaled to this standing height
+SPLIT_FRACTIONS = (("test", 0.05), ("val", 0.05))  # the rest is train
+LOCOMOTION = (
+    "walk",
+    "run",
+    "dash",
+    "walk-back",
+    "walk-left",
+    "walk-right",
+    "walk-turn-left",
+    "walk-turn-right",
+)
+
+
+def split_of(clip_id: str) -> str:
+    """Deterministic split by clip: the same clip always lands in the same split."""
+    u = int(hashlib.sha1(clip_id.encode()).hexdigest()[:8], 16) / 0xFFFFFFFF
+    edge = 0.0
+    for name, fraction in SPLIT_FRACTIONS:
+        edge += fraction
+        if u < edge:
+            return name
+    return "train"
+
+
+def load_positions(
+    path: Path, skip_frames: int = 0, joint_map: joint_maps.JointMap | None = None
+) -> np.ndarray:
+    """Any BVH -> [T, 22, 3] metres, Y up, 30 fps (resampled by time)."""
+    clip = bvh.read(path)
+    jmap = joint_map or joint_maps.detect(clip.names)
+    pos = jmap.apply(clip.global_positions(), clip.names)[skip_frames:]
+    if jmap.unit_scale is not None:
+        pos = pos * jmap.unit_scale
+    else:
+        pos = pos * (ASSUMED_HEIGHT_M / joint_maps.measure_height(pos))
+    return motion.resample(pos, clip.fps, layout.FPS)
+
+
+def _part_path(parts: Path, raw: RawClip) -> Path:
+    return parts / f"{raw.clip_id}.safetensors"
+
+
+def process_clip(raw: RawClip, parts: Path) -> Path:
+    """Encode one clip (or one synchronised pair) into its part file; skipped if already there."""
+    out = _part_path(parts, raw)
+    if out.exists():
+        return out
+    pos = load_positions(raw.path, raw.skip_frames)
+    if raw.partner is not None:
+        other = load_positions(raw.partner, raw.skip_frames)
+        n = min(len(pos), len(other))
+        # Both people share one scale (the lead's) so their distances stay real.
+        lead, follow = motion.encode_pair(pos[:n], other[:n])[:2]
+        tensors = {"features": lead, "partner": follow}
+    else:
+        tensors = {"features": motion.encode(pos)[0]}
+    tmp = out.with_suffix(".tmp")
+    save_file({k: np.ascontiguousarray(v, dtype=np.float32) for k, v in tensors.items()}, str(tmp))
+    tmp.rename(out)
+    return out
+
+
+def _synthetic_pairs(clips: list[dict], count: int, seed: int) -> list[dict]:
+    """Pairs of real single-person clips placed relative to each other, with texts that say how.
+    Locomotion walks side by side or follows; gestures face each other at talking distance."""
+    rng = np.random.default_rng(seed)
+    by_split: dict[str, list[dict]] = {}
+    for c in clips:
+        if c["source"] == "bandai-namco":
+            by_split.setdefault(c["split"], []).append(c)
+    pairs = []
+    for split, pool in sorted(by_split.items()):
+        n = max(1, int(count * len(pool) / max(1, sum(len(p) for p in by_split.values()))))
+        for _ in range(n):
+            a, b = (pool[i] for i in rng.choice(len(pool), 2, replace=False))
+            moving = a["content"] in LOCOMOTION or b["content"] in LOCOMOTION
+            arrangement = str(
+                rng.choice(["side_by_side", "behind"] if moving else ["facing", "facing", "apart"])
+            )
+            if arrangement == "facing":
+                offset, heading = (
+                    (rng.uniform(-0.3, 0.3), rng.uniform(1.0, 2.2)),
+                    np.pi + rng.uniform(-0.3, 0.3),
+                )
+            elif arrangement == "side_by_side":
+                offset, heading = (rng.choice([-1, 1]) * rng.uniform(0.8, 1.4), rng.uniform(-0.2, 0.2)), 0.0
+            elif arrangement == "behind":
+                offset, heading = (rng.uniform(-0.3, 0.3), -rng.uniform(1.5, 2.5)), 0.0
+            else:
+                angle = rng.uniform(-np.pi, np.pi)
+                offset, heading = (3.0 * np.sin(angle), 3.0 * np.cos(angle)), rng.uniform(-np.pi, np.pi)
+            pairs.append(
+                {
+                    "a": a["id"],
+                    "b": b["id"],
+                    "split": split,
+                    "arrangement": arrangement,
+                    "offset": [float(offset[0]), float(offset[1])],
+                    "heading": float(heading),
+                    "interaction_texts": captions.synthetic_interaction_captions(
+                        a["texts"][0], b["texts"][0], arrangement
+                    ),
+                    "synthetic": True,
+                }
+            )
+    return pairs
+
+
+def build(
+    raws: list[RawClip],
+    out_dir: Path,
+    workers: int = 2,
+    synthetic_pairs: int = 3000,
+    seed: int = 0,
+    progress=None,
+) -> dict:
+    """Build (or resume) the cache in ``out_dir``; returns the manifest."""
+    start = time.time()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    parts = out_dir / "parts"
+    parts.mkdir(exist_ok=True)
+    todo = [r for r in raws if not _part_path(parts, r).exists()]
+    failures = {}
+    if todo:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(process_clip, r, parts): r for r in todo}
+            for i, fut in enumerate(futures):
+                try:
+                    fut.result()
+                except Exception as exc:  # a broken file is reported, not fatal
+                    failures[futures[fut].clip_id] = f"{type(exc).__name__}: {exc}"
+                if progress:
+                    progress(i + 1, len(todo))
+
+    blocks, clips, cursor = [], [], 0
+    for raw in raws:
+        part = _part_path(parts, raw)
+        if not part.exists():
+            continue
+        tensors = load_file(str(part))
+        feats = tensors["features"]
+        if len(feats) < layout.MIN_FRAMES - 1:
+            continue
+        entry = {
+            "id": raw.clip_id,
+            "source": raw.source,
+            "file": str(raw.path.name),
+            "split": split_of(raw.clip_id),
+            "start": cursor,
+            "frames": len(feats),
+            "texts": raw.texts,
+            "licence": raw.licence,
+            "synthetic": False,
+        }
+        if raw.source == "bandai-namco":
+            entry["content"] = raw.clip_id.split("_")[1]
+        blocks.append(feats)
+        cursor += len(feats)
+        if "partner" in tensors:
+            entry.update(
+                partner_start=cursor,
+                partner_texts=raw.partner_texts,
+                interaction_texts=raw.interaction_texts,
+            )
+            blocks.append(tensors["partner"])
+            cursor += len(feats)
+        clips.append(entry)
+
+    features = np.concatenate(blocks).astype(np.float32)
+    train_rows = [
+        features[c[k] : c[k] + c["frames"]]
+        for c in clips
+        if c["split"] == "train"
+        for k in ("start", "partner_start")
+        if k in c
+    ]
+    norm = motion.Normalizer.fit(train_rows)
+    save_file(
+        {"features": features, "mean": norm.mean, "std": norm.std}, str(out_dir / "features.safetensors")
+    )
+    manifest = {
+        "version": CACHE_VERSION,
+        "fps": layout.FPS,
+        "clips": clips,
+        "synthetic_pairs": _synthetic_pairs(clips, synthetic_pairs, seed),
+        "failures": failures,
+        "licences": sorted({c["licence"] for c in clips}),
+        "build_seconds": round(time.time() - start, 1),
+    }
+    manifest["statistics"] = statistics(manifest)
+    (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=1))
+    return manifest
+
+
+def statistics(manifest: dict) -> dict:
+    """Clips, minutes and frames per source and split (pairs count both people's frames)."""
+    table: dict = {}
+    for c in manifest["clips"]:
+        people = 2 if "partner_start" in c else 1
+        row = table.setdefault(c["source"], {}).setdefault(
+            c["split"], {"clips": 0, "frames": 0, "minutes": 0.0}
+        )
+        row["clips"] += 1
+        row["frames"] += c["frames"] * people
+        row["minutes"] = round(row["frames"] / layout.FPS / 60, 2)
+    synth: dict = {}
+    for p in manifest["synthetic_pairs"]:
+        synth[p["split"]] = synth.get(p["split"], 0) + 1
+    table["synthetic-pairs"] = {k: {"pairs": v} for k, v in sorted(synth.items())}
+    return table
+
+
+def raw_to_dict(raw: RawClip) -> dict:
+    return {k: str(v) if isinstance(v, Path) else v for k, v in asdict(raw).items()}

@@ -1,0 +1,78 @@
+"""The one object that fully describes a FreeMotion model: architecture, diffusion and loss settings.
+
+A checkpoint's JSON carries ``ModelConfig.to_dict()``; building ``FreeMotion(ModelConfig.from_dict(d))``
+gives a model whose state dict matches the weights stored beside it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields, replace
+
+# Reference §2.8; "simple" is the masked MSE on normalised features.
+DEFAULT_LOSS_WEIGHTS = {
+    "simple": 1.0,
+    "vel": 30.0,
+    "bone": 10.0,
+    "foot": 30.0,
+    "dm": 3.0,
+    "ja": 3.0,
+    "ro": 0.01,
+}
+
+# Fields that change the shapes of the weights (a checkpoint cannot be loaded into another value).
+ARCHITECTURE_FIELDS = ("input_dim", "latent_dim", "num_layers", "num_heads", "ff_size", "text_dim")
+
+
+@dataclass
+class ModelConfig:
+    input_dim: int = 262
+    latent_dim: int = 256
+    num_layers: int = 4
+    num_heads: int = 4
+    ff_size: int = 512
+    dropout: float = 0.1
+    text_dim: int = 384  # MiniLM sentence embedding (the paper's CLIP gives 768)
+    max_len: int = 1000  # rows of the sinusoidal table: covers frames and diffusion indices
+    diffusion_steps: int = 1000
+    t_bar: int = 700  # geometric losses only for t <= t_bar
+    cfg_scale: float = 3.5
+    text_drop: float = 0.1  # training only: text vector -> 0, per sample
+    cond_drop: float = 0.1  # training only: a condition person hidden, per sample and person
+    loss_weights: dict = field(default_factory=lambda: dict(DEFAULT_LOSS_WEIGHTS))
+
+    def __post_init__(self):
+        if self.latent_dim % self.num_heads:
+            raise ValueError(f"latent_dim {self.latent_dim} is not divisible by num_heads {self.num_heads}")
+        if self.max_len < self.diffusion_steps:
+            raise ValueError(f"max_len {self.max_len} must cover diffusion_steps {self.diffusion_steps}")
+        unknown = set(self.loss_weights) - set(DEFAULT_LOSS_WEIGHTS)
+        if unknown:
+            raise ValueError(f"unknown loss weights: {sorted(unknown)}")
+        self.loss_weights = {**DEFAULT_LOSS_WEIGHTS, **self.loss_weights}
+
+    @classmethod
+    def paper(cls, **overrides) -> ModelConfig:
+        """The published size (reference §2.11): 8 blocks, d=1024, 8 heads, FFN 2048."""
+        return replace(cls(latent_dim=1024, num_layers=8, num_heads=8, ff_size=2048), **overrides)
+
+    @classmethod
+    def small(cls, **overrides) -> ModelConfig:
+        """The CPU default: trainable in about an hour on a laptop-class CPU."""
+        return replace(cls(), **overrides)
+
+    @classmethod
+    def tiny(cls, **overrides) -> ModelConfig:
+        """For tests only."""
+        return replace(cls(latent_dim=32, num_layers=2, num_heads=2, ff_size=64, text_dim=16), **overrides)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> ModelConfig:
+        """Strict: every field must be present and no other, so a config of another version is caught."""
+        names = {f.name for f in fields(cls)}
+        missing, unknown = sorted(names - set(d)), sorted(set(d) - names)
+        if missing or unknown:
+            raise ValueError(f"model config does not match: missing {missing}, unknown {unknown}")
+        return cls(**{k: (dict(v) if k == "loss_weights" else v) for k, v in d.items()})

@@ -1,0 +1,85 @@
+"""Cosine noise schedule, forward noising and the training objective (reference §2.6, §2.8, §2.9).
+
+The network predicts x0; only the target person is noised, condition people stay clean.
+Text and condition-person dropout happen here and nowhere else, so sampling never drops
+anything (the official code also dropped condition people at inference, reference §7.3).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from .losses import interaction_losses, target_losses
+
+
+@dataclass(frozen=True)
+class Schedule:
+    betas: torch.Tensor  # [N] float64
+    alphas_cumprod: torch.Tensor  # [N] float64, ᾱ_t = Π_{i<=t} (1 - β_i)
+
+    @property
+    def num_steps(self) -> int:
+        return self.betas.shape[0]
+
+
+def cosine_schedule(num_steps: int = 1000, max_beta: float = 0.999, s: float = 0.008) -> Schedule:
+    """β_i = min(1 − f(i+1)/f(i), max_beta), f(u) = cos²((u/N + s)/(1 + s)·π/2)."""
+
+    def f(u):
+        return math.cos((u / num_steps + s) / (1 + s) * math.pi / 2) ** 2
+
+    betas = torch.tensor([min(1 - f(i + 1) / f(i), max_beta) for i in range(num_steps)], dtype=torch.float64)
+    return Schedule(betas, torch.cumprod(1 - betas, dim=0))
+
+
+def q_sample(schedule: Schedule, x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+    """x_t = √ᾱ_t·x0 + √(1−ᾱ_t)·ε for x0 [B, ...], t [B]."""
+    a = schedule.alphas_cumprod.to(x0.device)[t].to(x0.dtype).reshape(-1, *([1] * (x0.dim() - 1)))
+    return a.sqrt() * x0 + (1 - a).sqrt() * noise
+
+
+def drop_text(text: torch.Tensor, p: float, generator=None) -> torch.Tensor:
+    """Classifier-free-guidance dropout: each sample's text vector becomes 0 with probability p."""
+    keep = torch.rand(text.shape[0], generator=generator, device=text.device) >= p
+    return text * keep[:, None].to(text.dtype)
+
+
+def drop_people(cond_mask: torch.Tensor, p: float, generator=None) -> torch.Tensor:
+    """Hide each condition person of each sample (all its frames) with probability p. [B,P,T] bool."""
+    B, P, _ = cond_mask.shape
+    keep = torch.rand(B, P, 1, generator=generator, device=cond_mask.device) >= p
+    return cond_mask & keep
+
+
+def training_loss(model, schedule: Schedule, batch: dict, stage: int, normalizer, generator=None):
+    """One diffusion training objective. Returns (total, {term: detached unweighted value}).
+
+    batch: "motion" [B,T,262] normalised, "mask" [B,T] bool, "text" [B,text_dim]; stage 2 also
+    "cond" [B,P,T,262] normalised and "cond_mask" [B,P,T] bool. ``normalizer`` has ``mean``/``std``
+    ([262], numpy or torch). Stage 1 ignores any "cond" in the batch.
+    """
+    if stage not in (1, 2):
+        raise ValueError(f"stage must be 1 or 2, not {stage}")
+    config = model.config
+    x0, mask, text = batch["motion"], batch["mask"].bool(), batch["text"].to(batch["motion"].dtype)
+    B = x0.shape[0]
+    t = torch.randint(0, schedule.num_steps, (B,), generator=generator, device=x0.device)
+    noise = torch.randn(x0.shape, generator=generator, device=x0.device, dtype=x0.dtype)
+    x_t = q_sample(schedule, x0, t, noise)
+    text = drop_text(text, config.text_drop, generator)
+    cond = cond_mask = None
+    if stage == 2:
+        cond, cond_mask = batch["cond"], batch["cond_mask"].bool()
+        pred = model(x_t, t, text, mask, cond, drop_people(cond_mask, config.cond_drop, generator))
+    else:
+        pred = model(x_t, t, text, mask)
+
+    weight = t <= config.t_bar
+    terms = target_losses(pred, x0, mask, weight, normalizer)
+    if stage == 2:
+        terms.update(interaction_losses(pred, x0, cond, mask, cond_mask, weight, normalizer))
+    total = sum(config.loss_weights[k] * v for k, v in terms.items())
+    return total, {k: v.detach() for k, v in terms.items()}

@@ -1,0 +1,95 @@
+"""DDIM sampling and classifier-free guidance (reference §2.6, §2.7), k-diffusion style.
+
+The sampler is a pure function of a denoiser callable ``denoise(x_t, t) -> x0`` (t: [B] long, the
+original diffusion index), the schedule and the starting noise. It knows nothing of text or
+people: guidance wraps the model into such a callable, progress and cancel ride on ``callback``
+(which may raise to stop), and spatial control can edit x̂0 through ``x0_hook``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable, Optional
+
+import torch
+
+from .diffusion import Schedule
+
+Denoise = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+
+
+def ddim_timesteps(num_train_steps: int, steps: int) -> list[int]:
+    """Kept diffusion indices, descending: floor(i·N/steps) — {980, 960, …, 0} for 50 of 1000."""
+    if not 1 <= steps <= num_train_steps:
+        raise ValueError(f"steps must be in 1..{num_train_steps}, not {steps}")
+    return [i * num_train_steps // steps for i in reversed(range(steps))]
+
+
+@torch.no_grad()
+def ddim_sample(
+    denoise: Denoise,
+    schedule: Schedule,
+    noise: torch.Tensor,
+    steps: int = 50,
+    eta: float = 0.0,
+    callback: Optional[Callable[[int, int, torch.Tensor], None]] = None,
+    x0_hook: Optional[Callable[[torch.Tensor, int, int], torch.Tensor]] = None,
+    generator: Optional[torch.Generator] = None,
+) -> torch.Tensor:
+    """Run DDIM from x_T = ``noise`` and return the last step's x̂0.
+
+    Per step i (t = kept index): x̂0 = denoise(x_t, t); x̂0 = x0_hook(x̂0, i, t) if given;
+    callback(i, steps, x̂0); then x_prev = √ᾱ_prev·x̂0 + √(1−ᾱ_prev−σ²)·ε̂ + σ·z with
+    ε̂ = (x_t − √ᾱ_t·x̂0)/√(1−ᾱ_t), σ = η·√((1−ᾱ_prev)/(1−ᾱ_t)·(1−ᾱ_t/ᾱ_prev)), ᾱ_prev = 1 at the end.
+    ``generator`` drives z (only used when η > 0).
+    """
+    alphas = schedule.alphas_cumprod.tolist()
+    kept = ddim_timesteps(schedule.num_steps, steps)
+    x, x0 = noise, noise
+    for i, t in enumerate(kept):
+        x0 = denoise(x, torch.full((x.shape[0],), t, dtype=torch.long, device=x.device))
+        if x0_hook is not None:
+            x0 = x0_hook(x0, i, t)
+        if callback is not None:
+            callback(i, steps, x0)
+        a_t = alphas[t]
+        a_prev = alphas[kept[i + 1]] if i + 1 < steps else 1.0
+        eps = (x - math.sqrt(a_t) * x0) / math.sqrt(1 - a_t)
+        sigma = eta * math.sqrt((1 - a_prev) / (1 - a_t) * (1 - a_t / a_prev))
+        x = math.sqrt(a_prev) * x0 + math.sqrt(max(1 - a_prev - sigma**2, 0.0)) * eps
+        if sigma > 0:
+            x = x + sigma * torch.randn(x.shape, generator=generator, device=x.device, dtype=x.dtype)
+    return x0
+
+
+def _doubled(v):
+    return None if v is None else torch.cat([v, v])
+
+
+def guided_denoiser(model, text: torch.Tensor, scale: float = 3.5, **conditioning) -> Denoise:
+    """Classifier-free guidance in one batch: [conditional | unconditional] where the unconditional
+    half has a zero text vector and the same ``conditioning`` (mask, cond, cond_mask …, tensors with
+    the batch first, or None). Output s·x̂0_cond + (1−s)·x̂0_uncond.
+
+    ``model(x, t, text, **conditioning) -> x0``, e.g. a ``FreeMotion`` in eval mode.
+    """
+    text2 = torch.cat([text, torch.zeros_like(text)])
+    conditioning2 = {k: _doubled(v) for k, v in conditioning.items()}
+
+    def denoise(x, t):
+        cond, uncond = model(torch.cat([x, x]), torch.cat([t, t]), text2, **conditioning2).chunk(2)
+        return uncond + scale * (cond - uncond)
+
+    return denoise
+
+
+def guided_denoiser_unbatched(model, text: torch.Tensor, scale: float = 3.5, **conditioning) -> Denoise:
+    """The same guidance as two separate model calls: the naive baseline the benchmark measures."""
+    zeros = torch.zeros_like(text)
+
+    def denoise(x, t):
+        cond = model(x, t, text, **conditioning)
+        uncond = model(x, t, zeros, **conditioning)
+        return uncond + scale * (cond - uncond)
+
+    return denoise

@@ -1,0 +1,276 @@
+"""``python -m core.train``: stage 1 (generation module) or stage 2 (interaction module).
+
+A plain loop: sample a batch, embed its texts (cached), one AdamW step, an EMA of the weights.
+Every few minutes it writes ``last.safetensors`` (EMA weights, loadable by generation) and
+``last.train.safetensors`` + ``.json`` (raw weights, optimiser moments, step, RNG) so that
+``--resume`` continues where it stopped. A progress line goes to stdout and ``train.log``.
+Multi-GPU: ``torchrun --nproc_per_node N -m core.train …`` runs one process a GPU (torch.distributed,
+gradients all-reduced every step; each rank samples its own batches).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors.torch import load_file, save_file
+
+from . import text as text_module
+from .data.dataset import Cache, PairMotionDataset, SingleMotionDataset, collate
+from .model.checkpoint import load_checkpoint, save_checkpoint
+from .model.config import ModelConfig
+from .model.freemotion import FreeMotion
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def git_commit() -> str:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, timeout=5
+        )
+        return out.stdout.strip() or "unknown"
+    except OSError:
+        return "unknown"
+
+
+def embed(encoder, texts: list[str], device) -> torch.Tensor:
+    """Sentence embeddings with "" mapped to the zero vector (the unconditional text)."""
+    out = torch.zeros(len(texts), encoder.dim)
+    idx = [i for i, t in enumerate(texts) if t]
+    if idx:
+        out[idx] = encoder.encode([texts[i] for i in idx])
+    return out.to(device)
+
+
+def lr_at(step: int, total: int, base: float, warmup: int) -> float:
+    if step < warmup:
+        return base * (step + 1) / warmup
+    return base * 0.5 * (1 + math.cos(math.pi * min(1.0, (step - warmup) / max(1, total - warmup))))
+
+
+class Trainer:
+    def __init__(self, args):
+        self.args = args
+        self.distributed = int(os.environ.get("WORLD_SIZE", "1")) > 1
+        if self.distributed:
+            torch.distributed.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+            self.rank = torch.distributed.get_rank()
+            local = int(os.environ.get("LOCAL_RANK", 0))
+            self.device = torch.device(f"cuda:{local}" if torch.cuda.is_available() else "cpu")
+            if self.device.type == "cuda":
+                torch.cuda.set_device(self.device)
+        else:
+            self.rank = 0
+            self.device = torch.device(args.device or ("cuda" if torch.cuda.is_available() else "cpu"))
+        torch.manual_seed(args.seed + self.rank)
+        self.out = Path(args.out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.cache = Cache.load(args.cache)
+        self.normalizer = self.cache.normalizer
+        self.encoder = text_module.get_encoder()
+        data_seed = args.seed * 1000 + self.rank
+        if args.stage == 1:
+            self.data = SingleMotionDataset(self.cache, "train", seed=data_seed)
+        else:
+            self.data = PairMotionDataset(
+                self.cache, "train", seed=data_seed, real_fraction=args.real_fraction
+            )
+        self.rng = np.random.default_rng(data_seed)
+        self.model, self.step = self._build_model(), 0
+        self.ema = copy.deepcopy(self.model).eval()
+        self.ema.requires_grad_(False)
+        self.params = self.model.stage_parameters(args.stage)
+        self.optim = torch.optim.AdamW(self.params, lr=args.lr, weight_decay=args.weight_decay)
+        if args.resume and self._state_path().with_suffix(".json").exists():
+            self._load_state()
+        if self.distributed:  # data parallel: same start on every rank, gradients averaged each step
+            for t in self.model.state_dict().values():
+                torch.distributed.broadcast(t, 0)
+            self.ema.load_state_dict(self.model.state_dict())
+        self.log_path = self.out / "train.log"
+
+    def _build_model(self) -> FreeMotion:
+        a = self.args
+        if a.stage == 2:
+            if not a.init:
+                raise SystemExit("stage 2 needs --init <stage-1 checkpoint>")
+            model = load_checkpoint(a.init).model
+            model.init_interaction_from_generation()
+        else:
+            overrides = {
+                "latent_dim": a.latent_dim,
+                "num_layers": a.layers,
+                "num_heads": a.heads,
+                "ff_size": a.ff,
+            }
+            config = getattr(ModelConfig, a.size)(**{k: v for k, v in overrides.items() if v})
+            model = FreeMotion(config)
+        model.set_stage(a.stage)
+        return model.to(self.device).train()
+
+    # --- checkpoints ---------------------------------------------------------------------------
+
+    def _state_path(self) -> Path:
+        return self.out / "last.train.safetensors"
+
+    def _save(self) -> None:
+        if self.rank:
+            return
+        meta = {
+            "stage": self.args.stage,
+            "steps": self.step,
+            "batch_size": self.args.batch_size,
+            "git_commit": git_commit(),
+            "data": {"cache": str(self.args.cache), "licences": self.cache.manifest["licences"]},
+            "data_statistics": self.cache.manifest["statistics"],
+            "train_seconds": round(self.elapsed, 1),
+            "init": str(self.args.init) if self.args.init else None,
+        }
+        save_checkpoint(self.out / "last", self.ema, self.normalizer, self.encoder.model_id, meta)
+        tensors = {f"model.{k}": v.detach().cpu().contiguous() for k, v in self.model.state_dict().items()}
+        for i, p in enumerate(self.params):
+            st = self.optim.state.get(p, {})
+            for key in ("exp_avg", "exp_avg_sq"):
+                if key in st:
+                    tensors[f"optim.{i}.{key}"] = st[key].detach().cpu().contiguous()
+        tmp = self._state_path().with_suffix(".tmp")
+        save_file(tensors, str(tmp))
+        tmp.rename(self._state_path())
+        state = {"step": self.step, "elapsed": self.elapsed, "rng": self.rng.bit_generator.state, **meta}
+        self._state_path().with_suffix(".json").write_text(json.dumps(state, default=str))
+
+    def _load_state(self) -> None:
+        state = json.loads(self._state_path().with_suffix(".json").read_text())
+        tensors = load_file(str(self._state_path()))
+        self.model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
+        self.ema.load_state_dict(load_checkpoint(self.out / "last").model.state_dict())
+        self.ema.to(self.device)
+        for i, p in enumerate(self.params):
+            if f"optim.{i}.exp_avg" in tensors:
+                self.optim.state[p] = {
+                    "step": torch.tensor(float(state["step"])),
+                    "exp_avg": tensors[f"optim.{i}.exp_avg"].to(self.device),
+                    "exp_avg_sq": tensors[f"optim.{i}.exp_avg_sq"].to(self.device),
+                }
+        self.step, self.resumed_elapsed = state["step"], state["elapsed"]
+        self.rng.bit_generator.state = state["rng"]
+        print(f"resumed from step {self.step}", flush=True)
+
+    # --- the loop ------------------------------------------------------------------------------
+
+    def batch(self) -> dict:
+        idx = self.rng.integers(0, len(self.data), self.args.batch_size)
+        b = collate([self.data[int(i)] for i in idx], self.normalizer)
+        text = embed(self.encoder, b.pop("texts"), self.device)
+        inter = embed(self.encoder, b.pop("interactions"), self.device)
+        b = {k: v.to(self.device) for k, v in b.items()}
+        b["text"] = FreeMotion.text_vector(text, inter)
+        return b
+
+    @torch.no_grad()
+    def _update_ema(self) -> None:
+        decay = min(self.args.ema, (1 + self.step) / (10 + self.step))
+        for e, p in zip(self.ema.parameters(), self.model.parameters(), strict=True):
+            e.lerp_(p, 1 - decay)
+
+    def run(self) -> None:
+        a = self.args
+        start = time.time() - getattr(self, "resumed_elapsed", 0.0)
+        last_save, window, t_window = time.time(), [], time.time()
+        amp = self.device.type == "cuda"
+        while self.step < a.steps:
+            self.elapsed = time.time() - start
+            if a.minutes and self.elapsed > a.minutes * 60:
+                break
+            for g in self.optim.param_groups:
+                g["lr"] = lr_at(self.step, a.steps, a.lr, a.warmup)
+            batch = self.batch()
+            with torch.autocast("cuda", dtype=torch.bfloat16, enabled=amp):
+                loss, terms = self.model.training_loss(batch, a.stage, self.normalizer)
+            self.optim.zero_grad(set_to_none=True)
+            loss.backward()
+            if self.distributed:
+                for p in self.params:
+                    if p.grad is not None:
+                        torch.distributed.all_reduce(p.grad)
+                        p.grad /= torch.distributed.get_world_size()
+            torch.nn.utils.clip_grad_norm_(self.params, a.clip)
+            self.optim.step()
+            self._update_ema()
+            self.step += 1
+            window.append({"loss": float(loss), **{k: float(v) for k, v in terms.items()}})
+            if self.step % a.log_every == 0 and self.rank == 0:
+                mean = {k: np.mean([w[k] for w in window]) for k in window[0]}
+                rate = len(window) / (time.time() - t_window)
+                line = (
+                    f"stage {a.stage} step {self.step}/{a.steps} loss {mean['loss']:.4f} "
+                    + " ".join(f"{k} {v:.4f}" for k, v in mean.items() if k != "loss")
+                    + f" | {rate:.2f} steps/s lr {self.optim.param_groups[0]['lr']:.2e} "
+                    f"elapsed {self.elapsed / 60:.1f} min"
+                )
+                print(line, flush=True)
+                with open(self.log_path, "a") as log:
+                    log.write(line + "\n")
+                window, t_window = [], time.time()
+            if time.time() - last_save > a.save_minutes * 60:
+                self._save()
+                last_save = time.time()
+        self.elapsed = time.time() - start
+        self._save()
+        if self.rank == 0:
+            print(f"saved {self.out / 'last.safetensors'} at step {self.step}", flush=True)
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(prog="python -m core.train", description=__doc__)
+    p.add_argument("--stage", type=int, choices=(1, 2), required=True)
+    p.add_argument("--cache", type=Path, default=REPO / "cache" / "dataset")
+    p.add_argument("--out", type=Path, required=True, help="run folder (checkpoints, train.log)")
+    p.add_argument("--init", type=Path, help="stage 2: the stage-1 checkpoint to start from")
+    p.add_argument("--size", choices=("small", "paper"), default="small")
+    p.add_argument("--latent-dim", type=int)
+    p.add_argument("--layers", type=int)
+    p.add_argument("--heads", type=int)
+    p.add_argument("--ff", type=int)
+    p.add_argument("--steps", type=int, default=20000)
+    p.add_argument(
+        "--minutes", type=float, default=0.0, help="stop after this much training time (0 = no limit)"
+    )
+    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--lr", type=float, default=2e-4)
+    p.add_argument("--weight-decay", type=float, default=2e-5)
+    p.add_argument("--warmup", type=int, default=500)
+    p.add_argument("--clip", type=float, default=0.5)
+    p.add_argument("--ema", type=float, default=0.999)
+    p.add_argument(
+        "--real-fraction", type=float, default=0.5, help="stage 2: share of real (vs synthetic) pairs"
+    )
+    p.add_argument("--save-minutes", type=float, default=3.0)
+    p.add_argument("--log-every", type=int, default=25)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device")
+    p.add_argument("--threads", type=int, default=0, help="CPU threads for torch (0 = torch's default)")
+    p.add_argument("--resume", action="store_true", help="continue from the run folder's last state")
+    return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    Trainer(args).run()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
