@@ -190,6 +190,37 @@ class Clip:
 
     # -- editing ---------------------------------------------------------------------------------
 
+    def depth_first(self) -> Clip:
+        """This clip with its joints in depth-first order (children by index), the order of a file.
+
+        Returns ``self`` when the order already is depth-first; otherwise a copy with the joints,
+        End Sites and motion columns permuted to match.
+        """
+        children = [[] for _ in self.names]
+        for j, p in enumerate(self.parents):
+            if p >= 0:
+                children[p].append(j)
+        order: list[int] = []
+        stack = [int(r) for r in np.flatnonzero(self.parents < 0)][::-1]
+        while stack:
+            j = stack.pop()
+            order.append(j)
+            stack.extend(children[j][::-1])
+        if order == list(range(self.num_joints)):
+            return self
+        new_index = {old: new for new, old in enumerate(order)}
+        starts = self.channel_starts
+        columns = [starts[j] + k for j in order for k in range(len(self.channels[j]))]
+        return Clip(
+            names=[self.names[j] for j in order],
+            parents=np.array([-1 if self.parents[j] < 0 else new_index[int(self.parents[j])] for j in order]),
+            offsets=self.offsets[order],
+            channels=[list(self.channels[j]) for j in order],
+            end_sites={new_index[j]: o.copy() for j, o in self.end_sites.items()},
+            frame_time=self.frame_time,
+            motion=self.motion[:, columns],
+        )
+
     def with_frames(self, frames: slice | np.ndarray) -> Clip:
         """A copy that keeps only the given frames (a slice or an index array)."""
         return Clip(
@@ -398,9 +429,9 @@ def read(path: str | Path, frame_time: float | None = None) -> Clip:
     tokens = head.split()
     if not tokens or tokens[0].upper() != "HIERARCHY":
         raise BVHError(f"{path.name}: not a BVH file (it does not start with HIERARCHY)")
-    names, parents, offsets, channels, end_sites = _parse_hierarchy(tokens[1:], path)
     if not sep:
         raise BVHError(f"{path.name}: no MOTION section")
+    names, parents, offsets, channels, end_sites = _parse_hierarchy(tokens[1:], path)
     lines = tail.split("\n")
     header_frames = header_time = None
     body_start = 0
@@ -459,9 +490,11 @@ def write(path: str | Path, clip: Clip, decimals: int = 6) -> Path:
     """Write ``clip`` as BVH (gzip-compressed when ``path`` ends in ``.gz``); returns the path.
 
     Values are written with ``decimals`` digits after the point, so reading the file back gives
-    the clip to within half a unit of that digit.
+    the clip to within half a unit of that digit. A clip whose joints are not in depth-first
+    order (the only order BVH can hold) is written as :meth:`Clip.depth_first` reorders it.
     """
     path = Path(path)
+    clip = clip.depth_first()
     out: list[str] = ["HIERARCHY"]
     children = [[] for _ in clip.names]
     for j, p in enumerate(clip.parents):
@@ -483,19 +516,8 @@ def write(path: str | Path, clip: Clip, decimals: int = 6) -> Path:
             out.append(f"{ind}\t}}")
         out.append(f"{ind}}}")
 
-    # Joints must be in depth-first order for the motion columns to match the hierarchy.
-    order: list[int] = []
-
-    def visit(j: int) -> None:
-        order.append(j)
-        for c in children[j]:
-            visit(c)
-
     for root in np.flatnonzero(clip.parents < 0):
-        visit(int(root))
         emit(int(root), 0)
-    if order != list(range(clip.num_joints)):
-        raise BVHError("clip joints are not in depth-first order; BVH cannot hold them as they are")
     out.append("MOTION")
     out.append(f"Frames: {clip.num_frames}")
     out.append(f"Frame Time: {clip.frame_time:.8f}")
@@ -529,7 +551,8 @@ def canonical_clip(
     ``root_translation`` [F, 3] is the pelvis position and ``offsets`` [22, 3] the rest offsets, all
     in model space (Y up, metres). ``scale`` multiplies lengths (100: metres to centimetres, what
     most BVH tools expect). The pelvis gets 6 channels, every other joint 3, in ``order``.
-    Leaves get an End Site continuing their incoming bone by half its length.
+    Leaves get an End Site continuing their incoming bone by half its length. The clip's joints
+    are in depth-first (file) order, not the canonical order: look them up with ``clip.index``.
     """
     rotations = np.asarray(rotations, dtype=np.float64)
     root_translation = np.asarray(root_translation, dtype=np.float64)
@@ -548,4 +571,5 @@ def canonical_clip(
     end_sites = {j: 0.5 * offsets[j] * scale for j in leaves}
     clip_offsets = offsets * scale
     clip_offsets[0] = 0.0
-    return Clip(list(names), np.array(PARENTS), clip_offsets, channels, end_sites, 1.0 / fps, motion)
+    clip = Clip(list(names), np.array(PARENTS), clip_offsets, channels, end_sites, 1.0 / fps, motion)
+    return clip.depth_first()

@@ -69,31 +69,31 @@ PELVIS = 0
 CHILDREN = tuple(tuple(c for c, p in enumerate(PARENTS) if p == j) for j in range(NUM_JOINTS))
 
 # Rest offsets (child position minus parent position) in metres, model space, T-pose.
-# Measured on Bandai-Namco datasets 1+2 (see module docstring).
+# Measured on Bandai-Namco datasets 1+2 (``python -m core.data measure-skeleton``, 213 clips).
 REST_OFFSETS = np.array(
     [
-        [0.0, 0.0, 0.0],
-        [0.09, -0.06, 0.0],
-        [-0.09, -0.06, 0.0],
-        [0.0, 0.10, 0.0],
-        [0.0, -0.40, 0.0],
-        [0.0, -0.40, 0.0],
-        [0.0, 0.09, 0.0],
-        [0.0, -0.40, 0.0],
-        [0.0, -0.40, 0.0],
-        [0.0, 0.09, 0.0],
-        [0.0, -0.06, 0.13],
-        [0.0, -0.06, 0.13],
-        [0.0, 0.16, 0.0],
-        [0.04, 0.13, 0.0],
-        [-0.04, 0.13, 0.0],
-        [0.0, 0.07, 0.0],
-        [0.12, 0.0, 0.0],
-        [-0.12, 0.0, 0.0],
-        [0.27, 0.0, 0.0],
-        [-0.27, 0.0, 0.0],
-        [0.25, 0.0, 0.0],
-        [-0.25, 0.0, 0.0],
+        [0.0000, 0.0000, 0.0000],  # pelvis
+        [0.0647, -0.0644, -0.0000],  # left_hip
+        [-0.0647, -0.0644, -0.0000],  # right_hip
+        [0.0000, 0.0787, 0.0000],  # spine1
+        [0.0000, -0.3908, 0.0000],  # left_knee
+        [0.0000, -0.3908, 0.0000],  # right_knee
+        [0.0000, 0.0991, 0.0000],  # spine2
+        [0.0000, -0.4099, 0.0000],  # left_ankle
+        [0.0000, -0.4099, 0.0000],  # right_ankle
+        [0.0000, 0.0270, 0.0000],  # spine3
+        [0.0000, -0.0493, 0.1067],  # left_foot
+        [0.0000, -0.0493, 0.1067],  # right_foot
+        [0.0000, 0.1638, 0.0000],  # neck
+        [0.0498, 0.1299, -0.0024],  # left_collar
+        [-0.0498, 0.1299, -0.0024],  # right_collar
+        [0.0000, 0.0646, 0.0000],  # head
+        [0.0535, 0.0000, 0.0000],  # left_shoulder
+        [-0.0535, 0.0000, 0.0000],  # right_shoulder
+        [0.2433, 0.0000, 0.0000],  # left_elbow
+        [-0.2433, 0.0000, 0.0000],  # right_elbow
+        [0.2229, 0.0000, 0.0000],  # left_wrist
+        [-0.2229, 0.0000, 0.0000],  # right_wrist
     ],
     dtype=np.float64,
 )

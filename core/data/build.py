@@ -23,8 +23,6 @@ from . import captions
 from .sources import RawClip
 
 CACHE_VERSION = 1
-ASSUMED_HEIGHT_M = 1.70  # where a file's unit is unknown, people are scaled to this standing height
-SPLIT_FRACTIONS = (("test", 0.05), ("val", 0.05))  # the rest is train
 LOCOMOTION = (
     "walk",
     "run",
@@ -37,28 +35,34 @@ LOCOMOTION = (
 )
 
 
-def split_of(clip_id: str) -> str:
-    """Deterministic split by clip: the same clip always lands in the same split."""
-    u = int(hashlib.sha1(clip_id.encode()).hexdigest()[:8], 16) / 0xFFFFFFFF
-    edge = 0.0
-    for name, fraction in SPLIT_FRACTIONS:
-        edge += fraction
-        if u < edge:
-            return name
-    return "train"
+def _rank(clip_id: str) -> float:
+    return int(hashlib.sha1(clip_id.encode()).hexdigest()[:8], 16) / 0xFFFFFFFF
+
+
+def assign_splits(clips: list[dict]) -> None:
+    """Deterministic split by clip, stratified per source: within each source clips are ordered by
+    a hash of their id; the first 5 % (at least one) are test, the next 5 % (at least one) val.
+    Sources with fewer than five clips go to train whole."""
+    by_source: dict[str, list[dict]] = {}
+    for c in clips:
+        by_source.setdefault(c["source"], []).append(c)
+    for group in by_source.values():
+        group.sort(key=lambda c: _rank(c["id"]))
+        n = len(group)
+        cut = max(1, round(0.05 * n)) if n >= 5 else 0
+        for i, c in enumerate(group):
+            c["split"] = "test" if i < cut else "val" if i < 2 * cut else "train"
 
 
 def load_positions(
     path: Path, skip_frames: int = 0, joint_map: joint_maps.JointMap | None = None
 ) -> np.ndarray:
-    """Any BVH -> [T, 22, 3] metres, Y up, 30 fps (resampled by time)."""
+    """Any BVH -> [T, 22, 3] metres, Y up, 30 fps (resampled by time). Files of unknown unit are
+    scaled to a standing height of ``joint_maps.DEFAULT_HEIGHT``."""
     clip = bvh.read(path)
-    jmap = joint_map or joint_maps.detect(clip.names)
-    pos = jmap.apply(clip.global_positions(), clip.names)[skip_frames:]
-    if jmap.unit_scale is not None:
-        pos = pos * jmap.unit_scale
-    else:
-        pos = pos * (ASSUMED_HEIGHT_M / joint_maps.measure_height(pos))
+    jmap = joint_map or joint_maps.detect(clip)
+    positions, names = joint_maps.source_positions(clip)
+    pos = jmap.model_positions(positions[skip_frames:], names)
     return motion.resample(pos, clip.fps, layout.FPS)
 
 
@@ -171,7 +175,6 @@ def build(
             "id": raw.clip_id,
             "source": raw.source,
             "file": str(raw.path.name),
-            "split": split_of(raw.clip_id),
             "start": cursor,
             "frames": len(feats),
             "texts": raw.texts,
@@ -192,6 +195,7 @@ def build(
             cursor += len(feats)
         clips.append(entry)
 
+    assign_splits(clips)
     features = np.concatenate(blocks).astype(np.float32)
     train_rows = [
         features[c[k] : c[k] + c["frames"]]

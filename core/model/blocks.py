@@ -37,7 +37,9 @@ class SelfAttention(nn.Module):
     def __init__(self, dim: int, heads: int, dropout: float):
         super().__init__()
         self.norm = AdaLN(dim)
-        self.attention = nn.MultiheadAttention(dim, heads, dropout=dropout, batch_first=True, add_zero_attn=True)
+        self.attention = nn.MultiheadAttention(
+            dim, heads, dropout=dropout, batch_first=True, add_zero_attn=True
+        )
 
     def forward(self, h: torch.Tensor, e: torch.Tensor, key_padding_mask: torch.Tensor) -> torch.Tensor:
         # key_padding_mask [B, N]: True where the token must not be attended to

@@ -119,7 +119,7 @@ def load_checkpoint(path, expected: ModelConfig | None = None, device="cpu") -> 
     for k, v in stats.items():
         if v is None or tuple(v.shape) != (config.input_dim,):
             shape = None if v is None else tuple(v.shape)
-            raise CheckpointMismatch(f"{weights_path.name}: {k} has shape {shape}, expected ({config.input_dim},)")
+            raise CheckpointMismatch(f"{weights_path.name}: {k} has shape {shape}, not ({config.input_dim},)")
 
     model = FreeMotion(config)
     own = model.state_dict()
@@ -130,10 +130,11 @@ def load_checkpoint(path, expected: ModelConfig | None = None, device="cpu") -> 
         if k in tensors and tensors[k].shape != v.shape
     ]
     if missing or unexpected or wrong:
-        parts = [f"missing {_names(missing)}"] * bool(missing) + [f"unexpected {_names(unexpected)}"] * bool(
-            unexpected
-        )
-        parts += [f"wrong shape {_names(wrong)}"] * bool(wrong)
+        parts = [
+            f"{label} {_names(names)}"
+            for label, names in (("missing", missing), ("unexpected", unexpected), ("wrong shape", wrong))
+            if names
+        ]
         raise CheckpointMismatch(
             f"{weights_path.name} does not match the model its config describes: " + "; ".join(parts)
         )

@@ -58,7 +58,7 @@ class Denoiser(nn.Module):
         Returns x0 [B,T,262], or with ``return_features`` the per-block target features [[B,T,D]].
         """
         B, T, _ = x.shape
-        if T > self.pe.shape[0]:
+        if self.pe.shape[0] < T:
             raise ValueError(f"{T} frames exceed the positional table ({self.pe.shape[0]})")
         e = self.time_embed(self.pe[t]) + self.text_embed(text)  # [B, D]
         h = self.motion_embed(x) + self.pe[:T]  # [B, T, D]
@@ -77,7 +77,7 @@ class Denoiser(nn.Module):
             if return_features:
                 features.append(h[:, :T])
             if injections is not None:
-                h = h + injections[i] if h.shape[1] == T else torch.cat([h[:, :T] + injections[i], h[:, T:]], 1)
+                h = torch.cat([h[:, :T] + injections[i], h[:, T:]], dim=1)
         if return_features:
             return features
         return self.out(h[:, :T])

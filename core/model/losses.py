@@ -23,6 +23,7 @@ EPS = 1e-7
 DM_THRESHOLD = 1.0  # metres: distance-map pairs counted where the prediction is this close
 JA_THRESHOLD = 0.1  # metres: joint pairs in contact in the ground truth
 LEFT_HIP, RIGHT_HIP = 1, 2
+EXACT = "donot_use_mm_for_euclid_dist"  # no cancellation error, finite gradients at distance 0
 
 
 def joints(x: torch.Tensor, normalizer) -> torch.Tensor:
@@ -101,6 +102,11 @@ def quaternion_between(v0: torch.Tensor, v1: torch.Tensor) -> torch.Tensor:
     return F.normalize(torch.cat([w, torch.cross(v0, v1, dim=-1)], dim=-1), dim=-1)
 
 
+def distances(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Pairwise joint distances [..., 22, 22] between two poses [..., 22, 3]."""
+    return torch.cdist(a.flatten(0, -3), b.flatten(0, -3), compute_mode=EXACT).unflatten(0, a.shape[:-2])
+
+
 def interaction_losses(pred, gt, cond, mask, cond_mask, weight, normalizer) -> dict[str, torch.Tensor]:
     """DM, JA, RO between the target and each condition person (stage 2).
 
@@ -109,8 +115,7 @@ def interaction_losses(pred, gt, cond, mask, cond_mask, weight, normalizer) -> d
     pj, gj = joints(pred, normalizer)[:, None], joints(gt, normalizer)[:, None]  # [B,1,T,22,3]
     cj = joints(cond, normalizer)  # [B,P,T,22,3]
     both = mask[:, None] & cond_mask  # [B,P,T]
-    d_pred = torch.cdist(pj.expand_as(cj).flatten(0, 2), cj.flatten(0, 2)).unflatten(0, both.shape)
-    d_gt = torch.cdist(gj.expand_as(cj).flatten(0, 2), cj.flatten(0, 2)).unflatten(0, both.shape)
+    d_pred, d_gt = distances(pj.expand_as(cj), cj), distances(gj.expand_as(cj), cj)  # [B,P,T,22,22]
 
     near = (d_pred < DM_THRESHOLD).to(pred.dtype).detach()
     dm = (near * (d_pred - d_gt) ** 2).sum((-1, -2)) / (near.sum((-1, -2)) + EPS)

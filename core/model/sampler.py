@@ -9,7 +9,7 @@ people: guidance wraps the model into such a callable, progress and cancel ride 
 from __future__ import annotations
 
 import math
-from typing import Callable, Optional
+from collections.abc import Callable
 
 import torch
 
@@ -32,9 +32,9 @@ def ddim_sample(
     noise: torch.Tensor,
     steps: int = 50,
     eta: float = 0.0,
-    callback: Optional[Callable[[int, int, torch.Tensor], None]] = None,
-    x0_hook: Optional[Callable[[torch.Tensor, int, int], torch.Tensor]] = None,
-    generator: Optional[torch.Generator] = None,
+    callback: Callable[[int, int, torch.Tensor], None] | None = None,
+    x0_hook: Callable[[torch.Tensor, int, int], torch.Tensor] | None = None,
+    generator: torch.Generator | None = None,
 ) -> torch.Tensor:
     """Run DDIM from x_T = ``noise`` and return the last step's x̂0.
 

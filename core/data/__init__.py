@@ -1,0 +1,1 @@
+"""Motion data: sources, captions, the dataset builder and the InterHuman reader."""

@@ -1,0 +1,223 @@
+"""The public API: generate a scene of any number of people, one after another.
+
+Person 1 is sampled from its text by the generation module; person k by the generation and
+interaction modules, conditioned on persons 1..k-1 (FreeMotion's number-free recursion, §4).
+All people live in person 1's canonical model frame while sampling; the scene is then placed in
+the world by person 1's placement.
+"""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from . import layout, motion
+from .model.checkpoint import Checkpoint, load_checkpoint
+from .model.control import ControlSignal, explicit_guidance
+from .model.sampler import ddim_sample, guided_denoiser
+from .rotations import y_rotation
+from .scene import (
+    MAX_SECONDS,
+    MIN_SECONDS,
+    CancelFlag,
+    Cancelled,
+    InvalidInput,
+    PersonMotion,
+    PersonSpec,
+    Placement,
+    ProgressCallback,
+    SamplerSettings,
+    SceneRequest,
+)
+from .text import get_encoder
+
+WEIGHTS = Path(__file__).resolve().parent / "weights"
+DEFAULT_NAME = "freemotion_default"
+MIN_FRAMES = int(MIN_SECONDS * layout.FPS)
+MAX_FRAMES = int(MAX_SECONDS * layout.FPS)
+
+
+def default_checkpoint() -> Path:
+    return WEIGHTS / f"{DEFAULT_NAME}.safetensors"
+
+
+def validate(request: SceneRequest) -> None:
+    """Every problem a user can fix, found before any work starts."""
+    if not request.people:
+        raise InvalidInput("Add at least one character to generate.")
+    s = request.settings
+    if not 1 <= s.steps <= 1000:
+        raise InvalidInput(f"Sampling steps must be between 1 and 1000, not {s.steps}.")
+    for k, p in enumerate(request.people, 1):
+        if not p.text or not p.text.strip():
+            raise InvalidInput(f"Character {k} has no prompt: type what they should do.")
+        if not MIN_FRAMES <= p.frames <= MAX_FRAMES:
+            raise InvalidInput(
+                f"Character {k}: length {p.frames / layout.FPS:.1f} s is outside "
+                f"{MIN_SECONDS:.0f}-{MAX_SECONDS:.0f} s."
+            )
+        if p.path is not None:
+            path = np.asarray(p.path, dtype=np.float64)
+            if path.shape != (p.frames, 2):
+                raise InvalidInput(f"Character {k}: path must have one (x, z) row per frame ({p.frames}).")
+            if not np.isfinite(path).all(axis=1).any():
+                raise InvalidInput(f"Character {k}: the path has no usable points.")
+
+
+def _world(placement: Placement | None) -> tuple[np.ndarray, np.ndarray]:
+    p = placement or Placement()
+    return y_rotation(p.heading), np.array([p.x, 0.0, p.z])
+
+
+class Generator:
+    """A loaded checkpoint plus the text encoder; thread-safe to call from a worker thread."""
+
+    def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu"):
+        self.path = Path(checkpoint) if checkpoint else default_checkpoint()
+        self.checkpoint: Checkpoint = load_checkpoint(self.path, device=device)
+        self.model = self.checkpoint.model.eval()
+        self.normalizer = motion.Normalizer(self.checkpoint.mean, self.checkpoint.std)
+        self.encoder = get_encoder()
+        self.lock = threading.Lock()
+
+    def _text(self, text: str, interaction: str) -> torch.Tensor:
+        vec = self.encoder.encode([text.strip()])
+        if interaction.strip():
+            vec = vec + self.encoder.encode([interaction.strip()])
+        return vec
+
+    def _sample_person(
+        self,
+        spec: PersonSpec,
+        text: torch.Tensor,
+        conditions: list[np.ndarray],
+        settings: SamplerSettings,
+        seed: int,
+        signal: ControlSignal | None,
+        on_step,
+    ) -> np.ndarray:
+        T = spec.frames
+        mask = torch.ones(1, T, dtype=torch.bool)
+        kwargs = {"mask": mask, "cond": None, "cond_mask": None}
+        if conditions:
+            cond = torch.zeros(1, len(conditions), T, layout.FEATURE_DIM)
+            cond_mask = torch.zeros(1, len(conditions), T, dtype=torch.bool)
+            for i, c in enumerate(conditions):
+                n = min(T, len(c))
+                cond[0, i, :n] = torch.from_numpy(self.normalizer.normalize(c[:n]).astype(np.float32))
+                cond_mask[0, i, :n] = True
+            kwargs.update(cond=cond, cond_mask=cond_mask)
+        denoise = guided_denoiser(self.model, text, settings.guidance_scale, **kwargs)
+        gen = torch.Generator().manual_seed(int(seed))
+        noise = torch.randn(1, T, layout.FEATURE_DIM, generator=gen)
+        hook = None
+        if signal is not None and settings.explicit_control:
+            hook = explicit_guidance(
+                signal, self.normalizer.mean, self.normalizer.std, settings.steps, settings.control_strength
+            )
+        with torch.inference_mode():
+            x0 = ddim_sample(
+                denoise,
+                self.model.schedule,
+                noise,
+                settings.steps,
+                settings.eta,
+                on_step,
+                hook,
+                generator=gen,
+            )
+        return self.normalizer.denormalize(x0[0].numpy().astype(np.float64))
+
+    def generate(
+        self,
+        request: SceneRequest,
+        progress: ProgressCallback | None = None,
+        cancel: CancelFlag | None = None,
+    ) -> list[PersonMotion]:
+        validate(request)
+        s = request.settings
+        people = request.people
+        R_world, t_world = _world(people[0].placement)
+        generated: list[np.ndarray] = []  # model-frame features, the conditions of later people
+        with self.lock:
+            for k, spec in enumerate(people):
+
+                def on_step(i, n, _x0, k=k):
+                    if cancel is not None and cancel():
+                        raise Cancelled("Generation cancelled; nothing was changed.")
+                    if progress is not None:
+                        progress(k, len(people), i + 1, n)
+
+                signal = None
+                if spec.path is not None:
+                    path = np.asarray(spec.path, dtype=np.float64)
+                    ok = np.isfinite(path).all(axis=1)
+                    world = np.stack([path[:, 0], np.zeros(len(path)), path[:, 1]], -1)
+                    local = (np.where(ok[:, None], world, 0.0) - t_world) @ R_world  # world -> model frame
+                    signal = ControlSignal(
+                        torch.tensor(local[:, [0, 2]], dtype=torch.float32), torch.from_numpy(ok)
+                    )
+                seed = spec.seed if spec.seed is not None else s.seed + 7919 * k
+                feats = self._sample_person(
+                    spec, self._text(spec.text, request.interaction_text), generated, s, seed, signal, on_step
+                )
+                if k > 0 and spec.placement is not None:
+                    feats = self._place(feats, spec.placement, R_world, t_world)
+                generated.append(feats)
+        return [
+            self._to_world(f, spec.text, R_world, t_world) for f, spec in zip(generated, people, strict=True)
+        ]
+
+    @staticmethod
+    def _place(feats: np.ndarray, placement: Placement, R_world, t_world) -> np.ndarray:
+        """Move a later person rigidly so that its first frame stands at its own placement."""
+        from .data.dataset import recanonicalize, rigid
+
+        (canon,) = recanonicalize(feats)
+        target = (np.array([placement.x, 0.0, placement.z]) - t_world) @ R_world
+        R = R_world.T @ y_rotation(placement.heading)
+        return rigid(canon, R, target)
+
+    @staticmethod
+    def _to_world(feats: np.ndarray, text: str, R_world, t_world) -> PersonMotion:
+        positions = motion.positions_from_features(feats) @ R_world.T + t_world
+        # Stand on the floor: the lowest joint of the clip's typical frame touches y = 0.
+        lowest = positions[..., 1].min(axis=1)
+        positions[..., 1] -= np.percentile(lowest, 10)
+        dec = motion.decode(np.concatenate([positions.reshape(len(positions), -1), feats[:, 66:]], -1))
+        return PersonMotion(
+            text=text,
+            positions=dec.positions,
+            rotations=dec.rotations,
+            root_translation=dec.positions[:, 0].copy(),
+            contacts=dec.contacts,
+            offsets=dec.offsets,
+            fps=layout.FPS,
+        )
+
+
+_GENERATORS: dict[str, Generator] = {}
+_GENERATORS_LOCK = threading.Lock()
+
+
+def get_generator(checkpoint: str | Path | None = None) -> Generator:
+    """One loaded model per checkpoint path, shared by every caller in the process."""
+    key = str(Path(checkpoint).resolve()) if checkpoint else str(default_checkpoint())
+    with _GENERATORS_LOCK:
+        if key not in _GENERATORS:
+            _GENERATORS[key] = Generator(checkpoint)
+        return _GENERATORS[key]
+
+
+def generate_scene(
+    request: SceneRequest,
+    checkpoint: str | Path | None = None,
+    progress: ProgressCallback | None = None,
+    cancel: CancelFlag | None = None,
+) -> list[PersonMotion]:
+    """Generate every person of ``request``; see core.scene for the types and errors."""
+    validate(request)
+    return get_generator(checkpoint).generate(request, progress, cancel)

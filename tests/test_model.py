@@ -1,0 +1,257 @@
+"""The FreeMotion network: shapes, masks, the interaction wiring, training stages and checkpoints."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import load_file, save_file
+
+from core.model import FreeMotion, ModelConfig, load_checkpoint, save_checkpoint
+from core.model.denoiser import Denoiser
+from core.scene import CheckpointMismatch, InvalidInput
+
+B, T = 2, 12
+
+
+def randomized(model: torch.nn.Module, seed: int = 0) -> torch.nn.Module:
+    """Every parameter random (zero-inits included), so every path shows in the output."""
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.copy_(torch.randn(p.shape, generator=g) * 0.2)
+    return model.eval()
+
+
+def inputs(config: ModelConfig, P: int, seed: int = 1):
+    g = torch.Generator().manual_seed(seed)
+    x = torch.randn(B, T, config.input_dim, generator=g)
+    t = torch.tensor([3, 650])
+    text = torch.randn(B, config.text_dim, generator=g)
+    mask = torch.ones(B, T, dtype=torch.bool)
+    mask[1, 9:] = False  # the second sample is shorter
+    cond = torch.randn(B, P, T, config.input_dim, generator=g)
+    cond_mask = mask[:, None].repeat(1, P, 1)
+    return x, t, text, mask, cond, cond_mask
+
+
+@pytest.fixture
+def config():
+    return ModelConfig.tiny()
+
+
+def test_paper_size_matches_the_reference_parameter_count():
+    with torch.device("meta"):
+        model = FreeMotion(ModelConfig.paper(text_dim=768))
+    count = sum(p.numel() for p in model.generation.parameters())
+    assert count == 154_558_726  # reference §6.2, with CLIP's 768-d text
+    assert len(model.zero_linear) == 8
+
+
+@pytest.mark.parametrize("P", [0, 1, 2, 3])
+def test_shapes_and_padding_with_any_number_of_people(config, P):
+    model = randomized(FreeMotion(config))
+    x, t, text, mask, cond, cond_mask = inputs(config, P)
+    out = model(x, t, text, mask, cond, cond_mask)
+    assert out.shape == (B, T, config.input_dim)
+    assert torch.isfinite(out).all()
+
+    # Padded frames of the target and of the condition people are never attended to.
+    x2, cond2 = x.clone(), cond.clone()
+    x2[1, 9:] += 5.0
+    cond2[1, :, 9:] -= 5.0
+    out2 = model(x2, t, text, mask, cond2, cond_mask)
+    assert torch.allclose(out[:, :9], out2[:, :9], atol=1e-5)
+    assert torch.equal(out[0], out2[0])
+
+
+def test_interaction_features_per_block(config):
+    denoiser = randomized(Denoiser(config, output=False))
+    x, t, text, mask, cond, cond_mask = inputs(config, 2)
+    features = denoiser(x, t, text, mask, cond, cond_mask, return_features=True)
+    assert len(features) == config.num_layers
+    assert all(f.shape == (B, T, config.latent_dim) for f in features)
+    assert denoiser.out is None
+
+
+def test_condition_people_change_the_output(config):
+    model = randomized(FreeMotion(config))
+    x, t, text, mask, cond, cond_mask = inputs(config, 1)
+    alone = model(x, t, text, mask)
+    assert not torch.allclose(alone, model(x, t, text, mask, cond, cond_mask))
+    assert torch.equal(alone, model(x, t, text, mask, cond[:, :0], cond_mask[:, :0]))
+
+
+def test_injections_are_zero_until_trained_even_after_the_copy(config):
+    model = FreeMotion(config)
+    randomized(model.generation)
+    x, t, text, mask, cond, cond_mask = inputs(config, 2)
+    alone = model.generation(x, t, text, mask)
+    assert alone.abs().sum() > 0
+    assert torch.equal(model(x, t, text, mask, cond, cond_mask), alone)
+
+    randomized(model.zero_linear)
+    model.init_interaction_from_generation()
+    generation = model.generation.state_dict()
+    for k, v in model.interaction.state_dict().items():
+        assert torch.equal(v, generation[k]), k
+    assert torch.equal(model(x, t, text, mask, cond, cond_mask), alone)
+
+
+def test_a_fully_masked_person_carries_no_information(config):
+    model = randomized(FreeMotion(config))
+    x, t, text, mask, cond, cond_mask = inputs(config, 2)
+    hidden = cond_mask.clone()
+    hidden[:, 1] = False
+    out = model(x, t, text, mask, cond, hidden)
+    assert torch.isfinite(out).all()
+    assert torch.allclose(out, model(x, t, text, mask, cond[:, :1], cond_mask[:, :1]), atol=1e-5)
+    other = cond.clone()
+    other[:, 1] = 100.0
+    assert torch.allclose(out, model(x, t, text, mask, other, hidden), atol=1e-5)
+
+    # Nobody visible: the interaction module sees what it sees without condition people.
+    nobody = torch.zeros_like(cond_mask)
+    features = model.interaction(x, t, text, mask, cond, nobody, return_features=True)
+    without = model.interaction(x, t, text, mask, return_features=True)
+    assert all(torch.allclose(a, b, atol=1e-5) for a, b in zip(features, without))
+    assert all(torch.isfinite(f).all() for f in features)
+
+
+def test_fully_padded_target_stays_finite(config):
+    model = randomized(FreeMotion(config))
+    x, t, text, mask, cond, cond_mask = inputs(config, 1)
+    mask[0] = False
+    assert torch.isfinite(model(x, t, text, mask, cond, cond_mask)).all()
+
+
+def test_text_vector_is_the_sum():
+    a, b = torch.randn(3, 16), torch.randn(3, 16)
+    assert torch.equal(FreeMotion.text_vector(a, b), a + b)
+    assert FreeMotion.text_vector(a) is a
+
+
+def test_stage_two_trains_only_the_interaction_module(config):
+    model = FreeMotion(config)
+    randomized(model.generation)
+    model.init_interaction_from_generation()
+    model.set_stage(2)
+    model.train()
+    assert not model.generation.training and model.interaction.training
+    assert all(not p.requires_grad for p in model.generation.parameters())
+    x, t, text, mask, cond, cond_mask = inputs(config, 1)
+    batch = {"motion": x, "mask": mask, "text": text, "cond": cond, "cond_mask": cond_mask}
+    stats = type("Stats", (), {"mean": np.zeros(262, np.float32), "std": np.ones(262, np.float32)})
+    loss, _ = model.training_loss(batch, 2, stats, generator=torch.Generator().manual_seed(0))
+    loss.backward()
+    assert all(p.grad is None for p in model.generation.parameters())
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.zero_linear.parameters())
+    trained = [*model.interaction.parameters(), *model.zero_linear.parameters()]
+    assert {id(p) for p in model.stage_parameters(2)} == {id(p) for p in trained}
+
+    model.set_stage(1)
+    model.train()
+    assert model.generation.training
+    assert all(p.requires_grad for p in model.generation.parameters())
+    assert all(not p.requires_grad for p in model.interaction.parameters())
+
+
+def test_config_round_trip_and_strictness():
+    config = ModelConfig.small(loss_weights={"vel": 1.0})
+    again = ModelConfig.from_dict(json.loads(json.dumps(config.to_dict())))
+    assert again == config and again.loss_weights["bone"] == 10.0
+    with pytest.raises(ValueError, match="unknown"):
+        ModelConfig.from_dict({**config.to_dict(), "spatial": True})
+    with pytest.raises(ValueError, match="missing"):
+        ModelConfig.from_dict({k: v for k, v in config.to_dict().items() if k != "ff_size"})
+    with pytest.raises(ValueError):
+        ModelConfig(latent_dim=30, num_heads=4)
+
+
+# --- checkpoints ---------------------------------------------------------------------------
+
+
+class Stats:
+    def __init__(self, dim=262):
+        rng = np.random.default_rng(0)
+        self.mean = rng.normal(size=dim).astype(np.float32)
+        self.std = rng.uniform(0.1, 1.0, size=dim).astype(np.float32)
+
+
+def saved(tmp_path, config, half=False):
+    model = randomized(FreeMotion(config))
+    save_checkpoint(tmp_path / "ckpt", model, Stats(), "minilm-test", {"steps": 12, "data": ["x"]}, half=half)
+    return model
+
+
+def test_checkpoint_round_trip_gives_identical_outputs(tmp_path, config):
+    model = saved(tmp_path, config)
+    assert {p.name for p in tmp_path.iterdir()} == {"ckpt.safetensors", "ckpt.json"}
+    ck = load_checkpoint(tmp_path / "ckpt.safetensors", expected=config)
+    assert ck.config == config and not ck.model.training
+    assert ck.text_encoder == "minilm-test" and ck.metadata == {"steps": 12, "data": ["x"]}
+    assert np.array_equal(ck.mean, Stats().mean) and np.array_equal(ck.std, Stats().std)
+    args = inputs(config, 2)
+    with torch.no_grad():
+        assert torch.equal(ck.model(*args), model(*args))
+
+
+def test_half_precision_checkpoint_loads_as_float32(tmp_path, config):
+    model = saved(tmp_path, config, half=True)
+    stored = load_file(tmp_path / "ckpt.safetensors")
+    assert stored["normalizer.std"].dtype == torch.float32
+    assert all(v.dtype == torch.float16 for k, v in stored.items() if not k.startswith("normalizer."))
+    ck = load_checkpoint(tmp_path / "ckpt")
+    assert all(p.dtype == torch.float32 for p in ck.model.parameters())
+    assert np.array_equal(ck.std, Stats().std)
+    original = model.state_dict()
+    assert all(torch.equal(v, original[k].half().float()) for k, v in ck.model.state_dict().items())
+    args = inputs(config, 1)
+    with torch.no_grad():
+        assert torch.allclose(ck.model(*args), model(*args), atol=0.05)
+
+
+def test_checkpoint_of_another_architecture_is_refused(tmp_path, config):
+    saved(tmp_path, config)
+    with pytest.raises(CheckpointMismatch, match="latent_dim 32 \\(expected 64\\)"):
+        load_checkpoint(tmp_path / "ckpt", expected=ModelConfig.tiny(latent_dim=64))
+
+    header_path = tmp_path / "ckpt.json"
+    header = json.loads(header_path.read_text())
+    header["config"]["ff_size"] = 128  # the JSON now describes another model than the weights
+    header_path.write_text(json.dumps(header))
+    with pytest.raises(CheckpointMismatch, match="wrong shape .*linear1"):
+        load_checkpoint(tmp_path / "ckpt")
+
+    header["config"]["ff_size"] = config.ff_size
+    header["config"]["spatial_branch"] = True
+    header_path.write_text(json.dumps(header))
+    with pytest.raises(CheckpointMismatch, match="spatial_branch"):
+        load_checkpoint(tmp_path / "ckpt")
+
+    header_path.write_text(json.dumps({"something": "else"}))
+    with pytest.raises(CheckpointMismatch, match="not a freemotion"):
+        load_checkpoint(tmp_path / "ckpt")
+
+
+def test_checkpoint_with_missing_or_extra_tensors_is_refused(tmp_path, config):
+    saved(tmp_path, config)
+    weights = tmp_path / "ckpt.safetensors"
+    tensors = load_file(weights)
+    extra = {**tensors, "spatial_control_branch.w": torch.zeros(2)}
+    save_file(extra, weights)
+    with pytest.raises(CheckpointMismatch, match="unexpected spatial_control_branch.w"):
+        load_checkpoint(weights)
+    save_file({k: v for k, v in tensors.items() if not k.startswith("zero_linear.1.")}, weights)
+    with pytest.raises(CheckpointMismatch, match="missing zero_linear.1.bias, zero_linear.1.weight"):
+        load_checkpoint(weights)
+    save_file({k: v for k, v in tensors.items() if k != "normalizer.std"}, weights)
+    with pytest.raises(CheckpointMismatch, match="normalizer.std"):
+        load_checkpoint(weights)
+    weights.write_bytes(b"not a safetensors file")
+    with pytest.raises(CheckpointMismatch, match="cannot read"):
+        load_checkpoint(weights)
+    with pytest.raises(InvalidInput, match="not found"):
+        load_checkpoint(tmp_path / "nothing.safetensors")
