@@ -71,7 +71,15 @@ class Clip:
     def __post_init__(self) -> None:
         self.parents = np.asarray(self.parents, dtype=np.int64)
         self.offsets = np.asarray(self.offsets, dtype=np.float64).reshape(-1, 3)
-        self.motion = np.asarray(self.motion, dtype=np.float64).reshape(-1, self.num_channels)
+        self.channels = [list(c) for c in self.channels]
+        motion = np.asarray(self.motion, dtype=np.float64)
+        if motion.size == 0:
+            motion = np.zeros((motion.shape[0] if motion.ndim == 2 else 0, self.num_channels))
+        elif motion.ndim == 1 and self.num_channels:
+            motion = motion.reshape(-1, self.num_channels)
+        if motion.ndim != 2 or motion.shape[1] != self.num_channels:
+            raise BVHError(f"motion must be [frames, {self.num_channels} channels], got {motion.shape}")
+        self.motion = motion
         self.end_sites = {
             int(j): np.asarray(o, dtype=np.float64).reshape(3) for j, o in self.end_sites.items()
         }
@@ -117,33 +125,48 @@ class Clip:
 
     # -- forward kinematics ----------------------------------------------------------------------
 
-    def local_rotations(self) -> np.ndarray:
-        """Local rotation matrices [F, J, 3, 3] from the rotation channels (identity where none)."""
-        F, J = self.num_frames, self.num_joints
+    def _rotation_channels(self) -> list[list[tuple[int, int]]]:
+        """Per joint, (motion column, axis) of each rotation channel in file order."""
         starts = self.channel_starts
-        per_joint = []  # per joint: (motion column, axis) of each rotation channel, in file order
+        out = []
         for j, chans in enumerate(self.channels):
             kinds = [_channel_kind(c) for c in chans]
-            per_joint.append(
-                [(starts[j] + k, axis) for k, (kind, axis) in enumerate(kinds) if kind == "rotation"]
-            )
-        depth = max((len(r) for r in per_joint), default=0)
-        out = np.broadcast_to(np.eye(3), (F, J, 3, 3)).copy()
-        if depth == 0 or F == 0:
-            return out
-        # Pad every joint to the same number of rotation factors (padding = 0 degrees about X),
-        # so one batched product covers all joints whatever their channel orders.
-        columns = np.zeros((J, depth), dtype=np.int64)
-        axes = np.zeros((J, depth), dtype=np.int64)
-        used = np.zeros((J, depth), dtype=bool)
-        for j, rots in enumerate(per_joint):
-            for k, (col, axis) in enumerate(rots):
-                columns[j, k], axes[j, k], used[j, k] = col, axis, True
-        angles = np.where(used, np.deg2rad(self.motion[:, columns]), 0.0)  # [F, J, depth]
-        for k in range(depth):
-            factor = _axis_rotations(angles[:, :, k], axes[:, k])
-            out = factor if k == 0 else out @ factor
+            out.append([(starts[j] + k, axis) for k, (kind, axis) in enumerate(kinds) if kind == "rotation"])
         return out
+
+    def _local_rotation_components(self) -> np.ndarray:
+        """Local rotations as components [3, 3, J, F] (each entry a contiguous [J, F] block).
+
+        Joints whose rotation channels name three different axes (nearly every file) get the
+        closed-form Euler matrix of their order, one batch per order; any other channel set is
+        composed factor by factor.
+        """
+        F, J = self.num_frames, self.num_joints
+        out = np.zeros((3, 3, J, F))
+        for a in range(3):
+            out[a, a] = 1.0
+        groups: dict[tuple[int, ...], list[int]] = {}
+        for j, rots in enumerate(self._rotation_channels()):
+            axes = tuple(axis for _, axis in rots)
+            if rots:
+                groups.setdefault(axes if len(set(axes)) == 3 == len(axes) else (), []).append(j)
+        rotation_columns = self._rotation_channels()
+        for axes, joints in groups.items():
+            if axes:
+                cols = np.array([[c for c, _ in rotation_columns[j]] for j in joints])  # [n, 3]
+                angles = np.deg2rad(self.motion.T[cols])  # [n, 3, F]
+                out[:, :, joints] = _euler_components(angles[:, 0], angles[:, 1], angles[:, 2], axes)
+            else:
+                for j in joints:
+                    m = np.eye(3)[:, :, None].repeat(F, axis=2)
+                    for col, axis in rotation_columns[j]:
+                        m = _compose(m, _single_axis_components(np.deg2rad(self.motion[:, col]), axis))
+                    out[:, :, j] = m
+        return out
+
+    def local_rotations(self) -> np.ndarray:
+        """Local rotation matrices [F, J, 3, 3] from the rotation channels (identity where none)."""
+        return np.ascontiguousarray(self._local_rotation_components().transpose(3, 2, 0, 1))
 
     def local_translations(self) -> np.ndarray:
         """Local translations [F, J, 3]: OFFSET with position channels replacing their components."""
@@ -161,23 +184,36 @@ class Clip:
         """(local rotations [F, J, 3, 3], local translations [F, J, 3])."""
         return self.local_rotations(), self.local_translations()
 
-    def global_transforms(self) -> tuple[np.ndarray, np.ndarray]:
-        """(global rotations [F, J, 3, 3], global positions [F, J, 3]) by forward kinematics.
-
-        Vectorised over frames, and over all joints at the same depth of the tree.
-        """
-        rot, trans = self.local_transforms()
+    def _global_components(self) -> tuple[np.ndarray, np.ndarray]:
+        """Forward kinematics on component-major arrays: rotations [3, 3, J, F], positions [3, J, F]."""
+        rot = self._local_rotation_components()
+        trans = np.ascontiguousarray(self.local_translations().transpose(2, 1, 0))
         grot = rot.copy()
         gpos = trans.copy()
         for level in _depth_levels(self.parents)[1:]:
             par = self.parents[level]
-            gpos[:, level] = gpos[:, par] + np.einsum("fjab,fjb->fja", grot[:, par], trans[:, level])
-            grot[:, level] = grot[:, par] @ rot[:, level]
+            gp = grot[:, :, par]  # [3, 3, n, F]
+            t = trans[:, level]
+            for a in range(3):
+                gpos[a, level] = gpos[a, par] + gp[a, 0] * t[0] + gp[a, 1] * t[1] + gp[a, 2] * t[2]
+            grot[:, :, level] = _compose(gp, rot[:, :, level])
         return grot, gpos
+
+    def global_transforms(self) -> tuple[np.ndarray, np.ndarray]:
+        """(global rotations [F, J, 3, 3], global positions [F, J, 3]) by forward kinematics.
+
+        Vectorised over frames, and over all joints at the same depth of the tree; the work is
+        done on component-major arrays so every product is a plain elementwise numpy operation.
+        """
+        grot, gpos = self._global_components()
+        return (
+            np.ascontiguousarray(grot.transpose(3, 2, 0, 1)),
+            np.ascontiguousarray(gpos.transpose(2, 1, 0)),
+        )
 
     def global_positions(self) -> np.ndarray:
         """World positions of the joints, [F, J, 3], in file units."""
-        return self.global_transforms()[1]
+        return np.ascontiguousarray(self._global_components()[1].transpose(2, 1, 0))
 
     def global_rotations(self) -> np.ndarray:
         """World rotations of the joints, [F, J, 3, 3]."""
@@ -242,23 +278,48 @@ def _depth_levels(parents: np.ndarray) -> list[np.ndarray]:
     return [np.flatnonzero(depth == d) for d in range(int(depth.max(initial=-1)) + 1)]
 
 
-def _axis_rotations(angles: np.ndarray, axes: np.ndarray) -> np.ndarray:
-    """Rotation matrices [..., J, 3, 3] by ``angles`` [..., J] (radians) about axes [J] (0, 1, 2)."""
-    c, s = np.cos(angles), np.sin(angles)
-    out = np.zeros(angles.shape + (3, 3))
-    for axis in range(3):
-        sel = axes == axis
-        if not sel.any():
-            continue
-        i, k = (axis + 1) % 3, (axis + 2) % 3
-        cs, ss = c[..., sel], s[..., sel]
-        block = np.zeros(cs.shape + (3, 3))
-        block[..., axis, axis] = 1.0
-        block[..., i, i] = cs
-        block[..., k, k] = cs
-        block[..., i, k] = -ss
-        block[..., k, i] = ss
-        out[..., sel, :, :] = block
+def _compose(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Matrix product of component-major stacks [3, 3, ...] @ [3, 3, ...]."""
+    out = np.empty(np.broadcast_shapes(A.shape, B.shape))
+    for a in range(3):
+        for c in range(3):
+            out[a, c] = A[a, 0] * B[0, c] + A[a, 1] * B[1, c] + A[a, 2] * B[2, c]
+    return out
+
+
+def _single_axis_components(angle: np.ndarray, axis: int) -> np.ndarray:
+    """Rotation by ``angle`` [...] (radians) about one axis, as components [3, 3, ...]."""
+    c, s = np.cos(angle), np.sin(angle)
+    out = np.zeros((3, 3) + np.shape(angle))
+    i, k = (axis + 1) % 3, (axis + 2) % 3
+    out[axis, axis] = 1.0
+    out[i, i] = c
+    out[k, k] = c
+    out[i, k] = -s
+    out[k, i] = s
+    return out
+
+
+def _euler_components(a: np.ndarray, b: np.ndarray, c: np.ndarray, axes: tuple[int, ...]) -> np.ndarray:
+    """R_axes[0](a) @ R_axes[1](b) @ R_axes[2](c) in closed form, as components [3, 3, ...].
+
+    The XYZ matrix, with the axes relabelled: for an order (i, j, k), R = P M P^T with P sending
+    x, y, z to i, j, k; an odd permutation is a reflection, which negates the angles.
+    """
+    i, j, k = axes
+    sign = 1.0 if (j - i) % 3 == 1 else -1.0
+    ca, sa = np.cos(a), sign * np.sin(a)
+    cb, sb = np.cos(b), sign * np.sin(b)
+    cc, sc = np.cos(c), sign * np.sin(c)
+    m = (
+        (cb * cc, -cb * sc, sb),
+        (ca * sc + sa * sb * cc, ca * cc - sa * sb * sc, -sa * cb),
+        (sa * sc - ca * sb * cc, sa * cc + ca * sb * sc, ca * cb),
+    )
+    out = np.empty((3, 3) + np.shape(a))
+    for r in range(3):
+        for q in range(3):
+            out[axes[r], axes[q]] = m[r][q]
     return out
 
 
@@ -282,7 +343,7 @@ def euler_to_matrix(angles: np.ndarray, order: str = "ZXY", degrees: bool = True
         angles = np.deg2rad(angles)
     out = None
     for k, axis in enumerate(_parse_order(order)):
-        factor = _axis_rotations(angles[..., k : k + 1], np.array([axis]))[..., 0, :, :]
+        factor = np.moveaxis(_single_axis_components(angles[..., k], axis), (0, 1), (-2, -1))
         out = factor if out is None else out @ factor
     return out
 
@@ -432,16 +493,19 @@ def read(path: str | Path, frame_time: float | None = None) -> Clip:
     if not sep:
         raise BVHError(f"{path.name}: no MOTION section")
     names, parents, offsets, channels, end_sites = _parse_hierarchy(tokens[1:], path)
-    lines = tail.split("\n")
     header_frames = header_time = None
-    body_start = 0
-    for n, line in enumerate(lines[:10]):
+    body_start = pos = 0
+    for _ in range(10):  # the Frames / Frame Time lines, in either order
+        end = tail.find("\n", pos)
+        line = tail[pos : len(tail) if end < 0 else end]
         if m := _FRAMES.match(line):
             header_frames = m.group(1)
-            body_start = n + 1
         elif m := _FRAME_TIME.match(line):
             header_time = m.group(1)
-            body_start = n + 1
+        elif line.strip():
+            break
+        pos = len(tail) if end < 0 else end + 1
+        body_start = pos
     if frame_time is None:
         if header_time is None:
             raise BVHError(f"{path.name}: no 'Frame Time' line; pass frame_time=")
@@ -449,11 +513,7 @@ def read(path: str | Path, frame_time: float | None = None) -> Clip:
     if not (np.isfinite(frame_time) and frame_time > 0):
         raise BVHError(f"{path.name}: frame time {frame_time} is not positive; pass frame_time=")
     num_channels = sum(len(c) for c in channels)
-    body = "\n".join(lines[body_start:])
-    try:
-        values = np.array(body.split(), dtype=np.float64)
-    except ValueError as exc:
-        raise BVHError(f"{path.name}: MOTION data holds something that is not a number ({exc})") from None
+    values = _parse_numbers(tail[body_start:], path)
     if num_channels == 0:
         rows = int(header_frames) if header_frames and header_frames.isdigit() else 0
         motion = np.zeros((rows, 0))
@@ -470,6 +530,23 @@ def read(path: str | Path, frame_time: float | None = None) -> Clip:
             stacklevel=2,
         )
     return Clip(names, np.array(parents), np.array(offsets), channels, end_sites, float(frame_time), motion)
+
+
+def _parse_numbers(body: str, path: Path) -> np.ndarray:
+    """All whitespace-separated numbers of the MOTION body, fast, with a clear error on junk."""
+    with warnings.catch_warnings():
+        # numpy's text parser stops at the first bad token and only warns; make that an error.
+        warnings.simplefilter("error", DeprecationWarning)
+        try:
+            return np.fromstring(body, dtype=np.float64, sep=" ")
+        except (DeprecationWarning, ValueError):
+            pass
+    for token in body.split():
+        try:
+            float(token)
+        except ValueError:
+            raise BVHError(f"{path.name}: MOTION data holds {token!r}, which is not a number") from None
+    return np.array(body.split(), dtype=np.float64)
 
 
 def _split_motion(text: str) -> tuple[str, str, str]:

@@ -17,7 +17,7 @@ import torch
 from . import layout, motion
 from .model.checkpoint import Checkpoint, load_checkpoint
 from .model.control import ControlSignal, explicit_guidance
-from .model.sampler import ddim_sample, guided_denoiser
+from .model.sampler import ddim_sample, guided_denoiser, guided_denoiser_unbatched
 from .rotations import y_rotation
 from .scene import (
     MAX_SECONDS,
@@ -82,6 +82,9 @@ class Generator:
         self.normalizer = motion.Normalizer(self.checkpoint.mean, self.checkpoint.std)
         self.encoder = get_encoder()
         self.lock = threading.Lock()
+        # The benchmark's naive baseline turns these off: two guidance passes, autograd bookkeeping.
+        self.batched_guidance = True
+        self.inference_mode = True
 
     def _text(self, text: str, interaction: str) -> torch.Tensor:
         vec = self.encoder.encode([text.strip()])
@@ -110,7 +113,8 @@ class Generator:
                 cond[0, i, :n] = torch.from_numpy(self.normalizer.normalize(c[:n]).astype(np.float32))
                 cond_mask[0, i, :n] = True
             kwargs.update(cond=cond, cond_mask=cond_mask)
-        denoise = guided_denoiser(self.model, text, settings.guidance_scale, **kwargs)
+        guide = guided_denoiser if self.batched_guidance else guided_denoiser_unbatched
+        denoise = guide(self.model, text, settings.guidance_scale, **kwargs)
         gen = torch.Generator().manual_seed(int(seed))
         noise = torch.randn(1, T, layout.FEATURE_DIM, generator=gen)
         hook = None
@@ -118,7 +122,7 @@ class Generator:
             hook = explicit_guidance(
                 signal, self.normalizer.mean, self.normalizer.std, settings.steps, settings.control_strength
             )
-        with torch.inference_mode():
+        with torch.inference_mode(self.inference_mode):
             x0 = ddim_sample(
                 denoise,
                 self.model.schedule,
@@ -188,9 +192,12 @@ class Generator:
         lowest = positions[..., 1].min(axis=1)
         positions[..., 1] -= np.percentile(lowest, 10)
         dec = motion.decode(np.concatenate([positions.reshape(len(positions), -1), feats[:, 66:]], -1))
+        # The network's joints may stretch bones by a few millimetres from frame to frame; the
+        # returned joints are their projection onto one rigid skeleton, exactly what a rig keys.
+        rigid = motion.forward_kinematics(dec.rotations, dec.positions[:, 0], dec.offsets)
         return PersonMotion(
             text=text,
-            positions=dec.positions,
+            positions=rigid,
             rotations=dec.rotations,
             root_translation=dec.positions[:, 0].copy(),
             contacts=dec.contacts,

@@ -596,22 +596,26 @@ def floor_level(positions22: np.ndarray, percentile: float = 5.0) -> float:
 
 
 def facing_agreement(positions22: np.ndarray) -> float:
-    """Mean cosine between the facing implied by left/right and the direction the toes point.
+    """Mean cosine between the facing implied by left/right and the direction the feet point.
 
     The facing from the hips is ``(left_hip - right_hip) x up``; with left and right swapped it
-    turns backwards while the feet still point forwards. Near +1: the map's sides are right;
-    near -1: left and right are swapped (or the map's up axis is wrong).
+    turns backwards while the feet still point forwards. The feet are read only while planted
+    (the ball of the foot within 3% of the figure's height of the floor and the foot roughly
+    flat), since a foot kicked back in a run points backwards. Near +1: the map's sides are
+    right; near -1: left and right are swapped (or the up axis is wrong). Y up.
     """
     p = _frames(positions22)
     up = np.array([0.0, 1.0, 0.0])
-    across = p[:, JOINT_INDEX["left_hip"]] - p[:, JOINT_INDEX["right_hip"]]
-    facing = np.cross(across, up)
-    toes = (p[:, JOINT_INDEX["left_foot"]] - p[:, JOINT_INDEX["left_ankle"]]) + (
-        p[:, JOINT_INDEX["right_foot"]] - p[:, JOINT_INDEX["right_ankle"]]
-    )
+    facing = np.cross(p[:, JOINT_INDEX["left_hip"]] - p[:, JOINT_INDEX["right_hip"]], up)
     facing[:, 1] = 0.0
-    toes[:, 1] = 0.0
-    cos = np.einsum("fd,fd->f", facing, toes) / np.maximum(
-        np.linalg.norm(facing, axis=-1) * np.linalg.norm(toes, axis=-1), 1e-12
-    )
-    return float(cos.mean())
+    facing /= np.maximum(np.linalg.norm(facing, axis=-1, keepdims=True), 1e-12)
+    floor, height = floor_level(p), measure_height(p)
+    cosines, planted = [], []
+    for side in ("left", "right"):
+        ball, ankle = p[:, JOINT_INDEX[f"{side}_foot"]], p[:, JOINT_INDEX[f"{side}_ankle"]]
+        toes = ball - ankle
+        flat = np.linalg.norm(toes[:, [0, 2]], axis=-1)
+        cosines.append(np.einsum("fd,fd->f", facing, toes * [1.0, 0.0, 1.0]) / np.maximum(flat, 1e-12))
+        planted.append((ball[:, 1] - floor < 0.03 * height) & (flat > 0.6 * np.linalg.norm(toes, axis=-1)))
+    cos, mask = np.concatenate(cosines), np.concatenate(planted)
+    return float(cos[mask].mean() if mask.any() else cos.mean())

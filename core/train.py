@@ -169,6 +169,9 @@ class Trainer:
     # --- the loop ------------------------------------------------------------------------------
 
     def batch(self) -> dict:
+        # One crop length per batch, uniform over [min_frames, max_frames]: short batches are cheap
+        # on a CPU and every position up to the longest crop still gets trained.
+        self.data.max_frames = int(self.rng.integers(self.args.min_frames, self.args.max_frames + 1))
         idx = self.rng.integers(0, len(self.data), self.args.batch_size)
         b = collate([self.data[int(i)] for i in idx], self.normalizer)
         text = embed(self.encoder, b.pop("texts"), self.device)
@@ -208,7 +211,7 @@ class Trainer:
             self.optim.step()
             self._update_ema()
             self.step += 1
-            window.append({"loss": float(loss), **{k: float(v) for k, v in terms.items()}})
+            window.append({"loss": float(loss.detach()), **{k: float(v) for k, v in terms.items()}})
             if self.step % a.log_every == 0 and self.rank == 0:
                 mean = {k: np.mean([w[k] for w in window]) for k in window[0]}
                 rate = len(window) / (time.time() - t_window)
@@ -247,6 +250,8 @@ def parse_args(argv=None):
         "--minutes", type=float, default=0.0, help="stop after this much training time (0 = no limit)"
     )
     p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--min-frames", type=int, default=40, help="shortest crop of a batch")
+    p.add_argument("--max-frames", type=int, default=299, help="longest crop of a batch (feature frames)")
     p.add_argument("--lr", type=float, default=2e-4)
     p.add_argument("--weight-decay", type=float, default=2e-5)
     p.add_argument("--warmup", type=int, default=500)

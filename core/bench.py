@@ -1,0 +1,118 @@
+"""``python -m core.bench``: how fast generation is, as ratios measured in one run.
+
+For N = 1, 2, 4 people of 10 s at 50 steps it prints seconds per person and in total, the cost of
+person k against person 1, and the ratio against a naive baseline (two guidance passes per step,
+no inference mode) run on the same inputs; then the sampler's achieved GFLOP/s against a matmul
+peak measured here. Numbers are for this machine at this moment: compare ratios, not seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from . import layout
+from .generate import Generator, default_checkpoint
+from .scene import PersonSpec, SamplerSettings, SceneRequest
+
+PROMPTS = (
+    "a person waves with the right hand",
+    "a person walks up to them",
+    "a person claps",
+    "a person bows",
+)
+
+
+def matmul_peak(n: int = 1024, repeats: int = 20) -> float:
+    """GFLOP/s of a square fp32 matmul, the best of a few runs."""
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    best = float("inf")
+    for _ in range(repeats):
+        t = time.perf_counter()
+        a @ b
+        best = min(best, time.perf_counter() - t)
+    return 2 * n**3 / best / 1e9
+
+
+def run_scene(gen: Generator, people: int, seconds: float, steps: int) -> list[float]:
+    """Seconds per person for one scene."""
+    frames = int(seconds * layout.FPS)
+    request = SceneRequest(
+        [PersonSpec(PROMPTS[k % len(PROMPTS)], frames) for k in range(people)],
+        "two people meet",
+        SamplerSettings(steps=steps, seed=0),
+    )
+    marks = [time.perf_counter()]
+
+    def progress(k, n, step, total):
+        if step == total:
+            marks.append(time.perf_counter())
+
+    gen.generate(request, progress)
+    return [b - a for a, b in zip(marks[:-1], marks[1:], strict=True)]
+
+
+def denoiser_flops(gen: Generator, frames: int, conditions: int) -> float:
+    """FLOPs of one guided model call (both halves) with ``conditions`` people as conditions."""
+    x = torch.randn(2, frames, layout.FEATURE_DIM)
+    t = torch.full((2,), 500)
+    text = torch.randn(2, gen.model.config.text_dim)
+    mask = torch.ones(2, frames, dtype=torch.bool)
+    cond = torch.randn(2, conditions, frames, layout.FEATURE_DIM) if conditions else None
+    cmask = torch.ones(2, conditions, frames, dtype=torch.bool) if conditions else None
+    with torch.inference_mode(), FlopCounterMode(display=False) as counter:
+        gen.model(x, t, text, mask, cond, cmask)
+    return counter.get_total_flops()
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m core.bench", description=__doc__)
+    p.add_argument("--checkpoint", default=str(default_checkpoint()))
+    p.add_argument("--seconds", type=float, default=10.0)
+    p.add_argument("--steps", type=int, default=50)
+    p.add_argument("--people", type=int, nargs="+", default=[1, 2, 4])
+    p.add_argument("--threads", type=int, default=0)
+    args = p.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    gen = Generator(args.checkpoint)
+    params = sum(p.numel() for p in gen.model.parameters())
+    print(
+        f"model {args.checkpoint}: {params / 1e6:.1f} M parameters, torch threads {torch.get_num_threads()}"
+    )
+    run_scene(gen, 1, 1.0, 2)  # warm up: text encoder, allocator
+    frames = int(args.seconds * layout.FPS)
+    print(
+        f"\n{'people':>6} {'total s':>8} {'per person s':>13} {'baseline s':>11} {'speed-up':>9}"
+        "  person k / person 1"
+    )
+    for n in args.people:
+        fast = run_scene(gen, n, args.seconds, args.steps)
+        gen.batched_guidance = gen.inference_mode = False
+        slow = run_scene(gen, n, args.seconds, args.steps)
+        gen.batched_guidance = gen.inference_mode = True
+        ratios = " ".join(f"{f / fast[0]:.2f}" for f in fast)
+        print(
+            f"{n:>6} {sum(fast):>8.2f} {sum(fast) / n:>13.2f} {sum(slow):>11.2f} "
+            f"{sum(slow) / sum(fast):>8.2f}x  {ratios}"
+        )
+    peak = matmul_peak()
+    n = max(args.people)
+    fast = run_scene(gen, n, args.seconds, args.steps)
+    flops = sum(denoiser_flops(gen, frames, k) for k in range(n)) * args.steps
+    achieved = flops / sum(fast) / 1e9
+    print(
+        f"\nsampler: {flops / 1e9:.1f} GFLOP for {n} people in {sum(fast):.2f} s = {achieved:.1f} GFLOP/s; "
+        f"matmul peak {peak:.1f} GFLOP/s ({100 * achieved / peak:.0f} % of peak)"
+    )
+    goal = 10.0
+    print(f"goal: 4 people x 10 s in <= {goal:.0f} s total" if 4 in args.people else "")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

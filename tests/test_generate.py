@@ -1,0 +1,142 @@
+"""The generate() contract on a small random model: validation, recursion, seeds, cancel, placement."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from core import generate, motion
+from core.model.checkpoint import save_checkpoint
+from core.model.config import ModelConfig
+from core.model.freemotion import FreeMotion
+from core.scene import (
+    Cancelled,
+    CheckpointMismatch,
+    InvalidInput,
+    PersonSpec,
+    Placement,
+    SamplerSettings,
+    SceneRequest,
+)
+from core.text import MODEL_ID
+
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory):
+    torch.manual_seed(0)
+    model = FreeMotion(ModelConfig.tiny(text_dim=384))
+    # Give the zero-initialised output layers some weight so samples are not all zeros.
+    with torch.no_grad():
+        for p in model.parameters():
+            if p.abs().sum() == 0:
+                p.normal_(0, 0.02)
+    norm = motion.Normalizer(np.zeros(262, np.float32), np.ones(262, np.float32))
+    path = tmp_path_factory.mktemp("ckpt") / "tiny"
+    save_checkpoint(path, model, norm, MODEL_ID, {"stage": 2})
+    return path.with_suffix(".safetensors")
+
+
+def request(n=2, frames=30, steps=3, **kw):
+    people = [PersonSpec(f"a person waves {k}", frames) for k in range(n)]
+    return SceneRequest(people, kw.pop("interaction", ""), SamplerSettings(steps=steps, **kw))
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4])
+def test_any_number_of_people(tiny_checkpoint, n):
+    out = generate.generate_scene(request(n), tiny_checkpoint)
+    assert len(out) == n
+    for p in out:
+        assert p.positions.shape == (30, 22, 3) and p.rotations.shape == (30, 22, 3, 3)
+        assert p.contacts.shape == (30, 4) and p.root_translation.shape == (30, 3)
+        fk = motion.forward_kinematics(p.rotations, p.root_translation, p.offsets)
+        assert np.abs(fk - p.positions).max() < 1e-9
+
+
+def test_same_seed_same_motion_and_other_seed_differs(tiny_checkpoint):
+    a = generate.generate_scene(request(2, seed=3), tiny_checkpoint)
+    b = generate.generate_scene(request(2, seed=3), tiny_checkpoint)
+    c = generate.generate_scene(request(2, seed=4), tiny_checkpoint)
+    assert all(np.array_equal(x.positions, y.positions) for x, y in zip(a, b, strict=True))
+    assert not np.allclose(a[0].positions, c[0].positions)
+
+
+def test_later_people_do_not_change_earlier_ones(tiny_checkpoint):
+    one = generate.generate_scene(request(1), tiny_checkpoint)
+    two = generate.generate_scene(request(2), tiny_checkpoint)
+    assert np.array_equal(one[0].positions, two[0].positions)
+
+
+def test_progress_reports_every_person_and_step(tiny_checkpoint):
+    seen = []
+    generate.generate_scene(request(2, steps=4), tiny_checkpoint, progress=lambda *a: seen.append(a))
+    assert seen == [(k, 2, s, 4) for k in range(2) for s in range(1, 5)]
+
+
+def test_cancel_stops_within_one_step(tiny_checkpoint):
+    seen = []
+    with pytest.raises(Cancelled):
+        generate.generate_scene(
+            request(2, steps=10),
+            tiny_checkpoint,
+            progress=lambda *a: seen.append(a),
+            cancel=lambda: len(seen) >= 3,
+        )
+    assert len(seen) == 3
+
+
+@pytest.mark.parametrize(
+    "people, message",
+    [
+        ([], "at least one character"),
+        ([PersonSpec("  ", 60)], "no prompt"),
+        ([PersonSpec("a person walks", 5)], "outside"),
+        ([PersonSpec("a person walks", 1000)], "outside"),
+        ([PersonSpec("a person walks", 60, path=np.full((60, 2), np.nan))], "no usable points"),
+        ([PersonSpec("a person walks", 60, path=np.zeros((10, 2)))], r"one \(x, z\) row per frame"),
+    ],
+)
+def test_bad_input_gets_a_clear_error(tiny_checkpoint, people, message):
+    with pytest.raises(InvalidInput, match=message):
+        generate.generate_scene(SceneRequest(people), tiny_checkpoint)
+
+
+def test_placement_of_the_first_person_moves_the_scene(tiny_checkpoint):
+    base = generate.generate_scene(request(2), tiny_checkpoint)
+    req = request(2)
+    req.people[0].placement = Placement(x=2.0, z=-1.0, heading=np.pi / 2)
+    moved = generate.generate_scene(req, tiny_checkpoint)
+    for a, b in zip(base, moved, strict=True):
+        # The whole scene turned by 90 degrees and moved: distances between people are preserved.
+        assert np.allclose(
+            np.linalg.norm(a.positions[:, 0] - base[0].positions[:, 0], axis=-1),
+            np.linalg.norm(b.positions[:, 0] - moved[0].positions[:, 0], axis=-1),
+            atol=1e-4,
+        )
+    assert np.allclose(moved[0].positions[0, 0, [0, 2]], [2.0, -1.0], atol=0.3)
+
+
+def test_explicit_control_pulls_the_pelvis_onto_the_path(tiny_checkpoint):
+    frames = 30
+    path = np.stack([np.linspace(0, 2, frames), np.linspace(0, 1, frames)], -1)
+    req = request(1, frames=frames, steps=5)
+    free = generate.generate_scene(req, tiny_checkpoint)[0]
+    req.people[0].path = path
+    steered = generate.generate_scene(req, tiny_checkpoint)[0]
+    err = lambda p: np.linalg.norm(p.positions[:, 0, [0, 2]] - path, axis=-1).mean()  # noqa: E731
+    assert err(steered) < 0.02 < err(free)
+    # No controlled frames: the uncontrolled result.
+    req.people[0].path = np.where(np.arange(frames)[:, None] < 0, path, np.nan)
+    with pytest.raises(InvalidInput):
+        generate.generate_scene(req, tiny_checkpoint)
+
+
+def test_a_checkpoint_of_another_architecture_is_refused(tmp_path, tiny_checkpoint):
+    other = FreeMotion(ModelConfig.tiny(text_dim=384, latent_dim=64))
+    norm = motion.Normalizer(np.zeros(262), np.ones(262))
+    path = tmp_path / "other"
+    save_checkpoint(path, other, norm, MODEL_ID)
+    # Weights of one model beside the config of another.
+    (tmp_path / "other.json").write_text(tiny_checkpoint.with_suffix(".json").read_text())
+    with pytest.raises(CheckpointMismatch):
+        generate.Generator(path.with_suffix(".safetensors"))
