@@ -145,12 +145,12 @@ class Clip:
         out = np.zeros((3, 3, J, F))
         for a in range(3):
             out[a, a] = 1.0
-        groups: dict[tuple[int, ...], list[int]] = {}
-        for j, rots in enumerate(self._rotation_channels()):
+        rotation_columns = self._rotation_channels()
+        groups: dict[tuple[int, ...], list[int]] = {}  # axis order -> joints; () for the odd ones
+        for j, rots in enumerate(rotation_columns):
             axes = tuple(axis for _, axis in rots)
             if rots:
                 groups.setdefault(axes if len(set(axes)) == 3 == len(axes) else (), []).append(j)
-        rotation_columns = self._rotation_channels()
         for axes, joints in groups.items():
             if axes:
                 cols = np.array([[c for c, _ in rotation_columns[j]] for j in joints])  # [n, 3]

@@ -10,7 +10,7 @@ Where the canonical trunk joints sit. SMPL's mean body, measured as a fraction o
 from the hip-joint line (the midpoint of the two hip joints) up to the neck, has the pelvis at
 0.15, spine1 at 0.33, spine2 at 0.56, spine3 at 0.64 (and the shoulders at 0.93). Each source
 preset below places pelvis and spine1-3 at those fractions of *its* hip-line-to-neck height, so
-every source yields the same trunk proportions (and the same as InterHuman's SMPL bodies). The
+every source yields the same trunk proportions (and about those of InterHuman's SMPL bodies). The
 weights were worked out from each rig's measured joint heights (given beside each preset); the
 test suite re-measures them on the real files. Limbs, neck and head are the rig's own joints.
 
@@ -58,8 +58,9 @@ class JointMapError(ValueError):
 # Canonical joints that come in left/right pairs, keyed by their side-free stem.
 _SIDED = ("hip", "knee", "ankle", "foot", "collar", "shoulder", "elbow", "wrist")
 
-# Each preset: source-unit size, side tokens, trunk joints and limb name patterns ("{s}" is the
-# side token). A spec is a joint name, {name: weight}, or a list of alternatives (first that fits).
+# Each preset: metres per source unit (None: unknown), side tokens, trunk joints, limb name
+# patterns ("{s}" is the side token) and, optionally, extra names detect() must see ("require").
+# A spec is a joint name, {name: weight}, or a list of alternatives (the first that fits).
 PRESET_DATA: dict[str, dict] = {
     # Bandai-Namco Research Motion Dataset 1 and 2 (Maya-style, 6 channels on every joint).
     # joint_Root stays at the origin; Hips carries the body. Measured hip-line-to-neck fractions:
@@ -189,8 +190,8 @@ PRESET_DATA: dict[str, dict] = {
             "spine3": {"Spine": 0.28, "Spine1": 0.72},
             "neck": "Neck",
             "head": "Head",
-            "_require": ["Neck1", "LowerBack"],
         },
+        "require": ["Neck1"],  # what tells it from Mixamo, which has Spine2 instead
         "limbs": {
             "hip": "{s}UpLeg",
             "knee": "{s}Leg",
@@ -229,6 +230,15 @@ PRESET_DATA: dict[str, dict] = {
             "wrist": "{s}Hand",
         },
         "description": "Mixamo (mixamorig:Hips, Spine, Spine1, Spine2, LeftUpLeg, LeftArm, ...)",
+    },
+    # This project's own BVH exports (core.bvh.canonical_clip: the 22 canonical joints, centimetres),
+    # so generated motion can be read back as data.
+    "freemotion": {
+        "unit_scale": 0.01,
+        "sides": ("left", "right"),
+        "trunk": {j: j for j in ("pelvis", "spine1", "spine2", "spine3", "neck", "head")},
+        "limbs": {stem: "{s}_" + stem for stem in _SIDED},
+        "description": "FreeMotion canonical skeleton (pelvis, left_hip, spine1, ..., right_wrist)",
     },
 }
 
@@ -435,7 +445,7 @@ class JointMap:
 
 def _build_preset(key: str, data: dict) -> JointMap:
     left, right = data["sides"]
-    joints: dict[str, object] = {k: v for k, v in data["trunk"].items() if not k.startswith("_")}
+    joints: dict[str, object] = dict(data["trunk"])
 
     def side(spec, token):
         if isinstance(spec, str):
@@ -454,7 +464,7 @@ def _build_preset(key: str, data: dict) -> JointMap:
             "unit_scale": data["unit_scale"],
             "up_axis": data.get("up_axis", "Y"),
             "description": data["description"],
-            "required": list(data["trunk"].get("_require", ())),
+            "required": list(data.get("require", ())),
         },
         where=f"preset {key!r}",
     )

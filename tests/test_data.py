@@ -1,0 +1,155 @@
+"""The dataset pipeline: BVH folder -> cache -> training samples, and IK accuracy on real clips."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from core import bvh, layout, motion
+from core.data import build, dataset, sources
+from core.rotations import axis_angle_to_matrix
+
+
+def write_walk(path, frames=120, fps=60.0, seed=0, heading=0.0):
+    """A smooth synthetic walk on the canonical skeleton, written as BVH (centimetres)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(frames) / fps
+    base = rng.normal(size=(22, 3)) * 0.15
+    swing = np.sin(2 * np.pi * 1.0 * t)[:, None, None] * rng.normal(size=(1, 22, 3)) * 0.2
+    rot = axis_angle_to_matrix(base[None] + swing)
+    rot[:, 0] = axis_angle_to_matrix(np.array([0.0, heading, 0.0]))
+    root = np.stack([np.zeros(frames), np.full(frames, 0.95), 1.2 * t], -1)
+    clip = bvh.canonical_clip(rot, root, fps=fps)
+    bvh.write(path, clip)
+    return path
+
+
+@pytest.fixture(scope="module")
+def user_cache(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("bvh")
+    for i in range(6):
+        write_walk(folder / f"walk_{i}.bvh.gz", seed=i, heading=0.5 * i)
+    (folder / "walk_0.txt").write_text("a person walks forward\nsomeone walks ahead\n")
+    raws = sources.folder_source(folder, licence="test fixture")
+    lead, follow = write_walk(folder / "pair_a.bvh", seed=10), write_walk(folder / "pair_b.bvh", seed=11)
+    raws = [r for r in raws if not r.clip_id.startswith("user_pair")]
+    raws.append(
+        sources.RawClip(
+            "pair", "user", lead, ["the lead walks"], "test fixture", partner=follow,
+            partner_texts=["the follower walks"], interaction_texts=["two people walk together"],
+        )
+    )  # fmt: skip
+    out = tmp_path_factory.mktemp("cache")
+    manifest = build.build(raws, out, workers=1, synthetic_pairs=0)
+    return out, manifest, raws
+
+
+def test_cache_holds_every_clip_resampled_by_time(user_cache):
+    out, manifest, raws = user_cache
+    assert len(manifest["clips"]) == len(raws)
+    cache = dataset.Cache.load(out)
+    walk = next(c for c in manifest["clips"] if c["id"] == "user_walk_0")
+    # 120 frames at 60 fps = 2 s -> 60 frames at 30 fps -> 59 feature rows.
+    assert walk["frames"] == 59
+    assert walk["texts"] == ["a person walks forward", "someone walks ahead"]
+    assert cache.features.shape[1] == layout.FEATURE_DIM
+    assert cache.normalizer.mean.shape == (layout.FEATURE_DIM,)
+    assert {c["split"] for c in manifest["clips"]} <= {"train", "val", "test"}
+    assert json.loads((out / "manifest.json").read_text())["licences"] == ["test fixture"]
+
+
+def test_clips_are_canonical_walks_in_metres(user_cache):
+    out, manifest, _ = user_cache
+    cache = dataset.Cache.load(out)
+    for c in manifest["clips"]:
+        pos = motion.positions_from_features(cache.clip(c))
+        assert np.allclose(pos[0, 0, [0, 2]], 0, atol=1e-5)
+        assert np.allclose(motion.facing(pos[0]), [0, 0, 1], atol=1e-5)
+        assert abs(pos[..., 1].min()) < 1e-5
+        travelled = np.linalg.norm(pos[-1, 0, [0, 2]] - pos[0, 0, [0, 2]])
+        assert 2.0 < travelled < 2.5  # 1.2 m/s for ~1.97 s
+
+
+def test_build_resumes_from_its_parts(user_cache, tmp_path):
+    out, _, raws = user_cache
+    stamps = {p: p.stat().st_mtime_ns for p in (out / "parts").iterdir()}
+    build.build(raws, out, workers=1, synthetic_pairs=0)
+    assert {p: p.stat().st_mtime_ns for p in (out / "parts").iterdir()} == stamps
+
+
+def test_splits_are_deterministic_and_stratified():
+    clips = [{"id": f"clip_{i}", "source": "a"} for i in range(40)] + [{"id": "x", "source": "b"}]
+    build.assign_splits(clips)
+    again = [dict(c) for c in clips]
+    build.assign_splits(again)
+    assert [c["split"] for c in clips] == [c["split"] for c in again]
+    a = [c["split"] for c in clips if c["source"] == "a"]
+    assert a.count("test") == 2 and a.count("val") == 2
+    assert clips[-1]["split"] == "train"
+
+
+def test_single_samples_are_recanonicalised_crops(user_cache):
+    out, _, _ = user_cache
+    cache = dataset.Cache.load(out)
+    data = dataset.SingleMotionDataset(cache, "train", max_frames=30, seed=1)
+    for i in range(len(data)):
+        s = data[i]
+        pos = motion.positions_from_features(s["motion"])
+        assert len(s["motion"]) <= 30
+        assert np.allclose(pos[0, 0, [0, 2]], 0, atol=1e-5)
+        assert np.allclose(motion.facing(pos[0]), [0, 0, 1], atol=1e-5)
+        vel = s["motion"][:, layout.VELOCITIES].reshape(-1, 22, 3)
+        assert np.allclose(vel[:-1], pos[1:] - pos[:-1], atol=1e-5)
+
+
+def test_pair_samples_keep_the_real_distance(user_cache):
+    out, _, _ = user_cache
+    cache = dataset.Cache.load(out)
+    entry = next(c for c in cache.manifest["clips"] if "partner_start" in c)
+    entry["split"] = "train"  # the one pair may have drawn any split
+    data = dataset.PairMotionDataset(cache, "train", max_frames=40, seed=2)
+    a, b = cache.clip(entry, "start"), cache.clip(entry, "partner_start")
+    real = np.linalg.norm(
+        motion.positions_from_features(a)[:, 0, [0, 2]] - motion.positions_from_features(b)[:, 0, [0, 2]],
+        axis=-1,
+    )
+    for i in range(8):
+        s = data[i]
+        d = np.linalg.norm(
+            motion.positions_from_features(s["motion"])[:, 0, [0, 2]]
+            - motion.positions_from_features(s["cond"])[:, 0, [0, 2]],
+            axis=-1,
+        )
+        assert real.min() - 1e-4 <= d.min() and d.max() <= real.max() + 1e-4
+        assert s["interaction"] == "two people walk together"
+        assert s["text"] in ("the lead walks", "the follower walks")
+    batch = dataset.collate([data[i] for i in range(3)], cache.normalizer)
+    assert batch["cond"].shape[:2] == (3, 1) and batch["cond_mask"].shape == batch["cond"].shape[:3]
+
+
+@pytest.mark.slow
+def test_real_clips_encode_decode_and_ik_error_per_source(shared_data):
+    raws = sources.shared_sources(shared_data)
+    by_source: dict[str, list] = {}
+    for r in raws:
+        by_source.setdefault(r.source, []).append(r)
+    report = {}
+    for source, group in by_source.items():
+        errors = []
+        for raw in group[:: max(1, len(group) // 6)][:6]:
+            pos = build.load_positions(raw.path, raw.skip_frames)[:600]
+            feats, frame = motion.encode(pos)
+            canon = frame.to_canonical(pos)[:-1]
+            assert np.abs(motion.positions_from_features(feats) - canon).max() < 1e-5  # positions exact
+            dec = motion.decode(feats)
+            fk = motion.forward_kinematics(dec.rotations, dec.positions[:, 0], dec.offsets)
+            errors.append(np.linalg.norm(fk - dec.positions, axis=-1))
+        err = np.concatenate([e.ravel() for e in errors])
+        report[source] = (err.mean() * 100, err.max() * 100)
+        assert err.mean() < 0.01, f"{source}: mean FK error {err.mean() * 100:.2f} cm"
+    print(
+        "\nIK->FK error per source (cm, mean / max):",
+        {k: f"{m:.3f} / {x:.3f}" for k, (m, x) in report.items()},
+    )
