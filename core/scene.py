@@ -74,7 +74,8 @@ class PersonMotion:
 
     positions [F, 22, 3] (the generated joints on one rigid skeleton); rotations [F, 22, 3, 3]
     local to the parent (joint 0: the pelvis in world); root_translation [F, 3] pelvis position;
-    contacts [F, 4] (left ankle, left toe, right ankle, right toe) in 0..1; offsets [22, 3] the rest offsets that make
+    contacts [F, 4] (left ankle, left toe, right ankle, right toe) in 0..1; offsets [22, 3] the
+    rest offsets that make
     ``forward_kinematics(rotations, root_translation, offsets) == positions``.
     """
 
