@@ -1,0 +1,104 @@
+"""``python -m core.sanity``: does a checkpoint do what the prompts say? Measured, not eyeballed.
+
+- "a person walks forward": pelvis ground travel over 4 s (want > 1 m);
+- "a person waves with the right hand": share of frames with the right wrist above the right
+  shoulder, and the pelvis's largest ground distance from its start (want <= 0.5 m);
+- "two people dance salsa together": share of frames within 1.5 m, share interpenetrating;
+- N = 1, 2, 3, 4 people all generate.
+Each check runs over several seeds and reports the share of seeds that pass.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+from . import metrics
+from .generate import Generator, default_checkpoint
+from .scene import PersonSpec, SamplerSettings, SceneRequest
+from .skeleton import JOINT_INDEX
+
+R_WRIST, R_SHOULDER = JOINT_INDEX["right_wrist"], JOINT_INDEX["right_shoulder"]
+
+
+def walk(gen: Generator, seed: int, steps: int) -> dict:
+    (p,) = gen.generate(
+        SceneRequest([PersonSpec("a person walks forward", 120)], "", SamplerSettings(steps, seed=seed))
+    )
+    travel = float(np.linalg.norm(p.positions[-1, 0, [0, 2]] - p.positions[0, 0, [0, 2]]))
+    return {"travel_m": travel, "pass": travel > 1.0}
+
+
+def wave(gen: Generator, seed: int, steps: int) -> dict:
+    request = SceneRequest(
+        [PersonSpec("a person waves with the right hand", 120)], "", SamplerSettings(steps, seed=seed)
+    )
+    (p,) = gen.generate(request)
+    raised = float((p.positions[:, R_WRIST, 1] > p.positions[:, R_SHOULDER, 1]).mean())
+    drift = float(np.linalg.norm(p.positions[:, 0, [0, 2]] - p.positions[0, 0, [0, 2]], axis=-1).max())
+    return {"wrist_above_shoulder": raised, "pelvis_drift_m": drift, "pass": raised > 0.2 and drift <= 0.5}
+
+
+def salsa(gen: Generator, seed: int, steps: int) -> dict:
+    people = [
+        PersonSpec("a person dances salsa", 150),
+        PersonSpec("a person dances salsa with their partner", 150),
+    ]
+    a, b = gen.generate(
+        SceneRequest(people, "two people dance salsa together", SamplerSettings(steps, seed=seed))
+    )
+    dist = np.linalg.norm(a.positions[:, 0, [0, 2]] - b.positions[:, 0, [0, 2]], axis=-1)
+    close = float((dist < 1.5).mean())
+    pen = float(metrics.interpenetration_ratio(a.positions, b.positions, tolerance=0.02))
+    return {"within_1_5m": close, "interpenetrating": pen, "mean_distance_m": float(dist.mean()),
+            "pass": close > 0.5 and pen < 0.5}  # fmt: skip
+
+
+def crowd(gen: Generator, seed: int, steps: int) -> dict:
+    out = {}
+    for n in (1, 2, 3, 4):
+        people = [
+            PersonSpec(t, 60)
+            for t in ("a person waves", "a person walks", "a person bows", "a person claps")[:n]
+        ]
+        start = time.perf_counter()
+        result = gen.generate(SceneRequest(people, "people meet", SamplerSettings(steps, seed=seed)))
+        ok = len(result) == n and all(np.isfinite(p.positions).all() for p in result)
+        out[f"n{n}"] = {"ok": ok, "seconds": round(time.perf_counter() - start, 2)}
+    out["pass"] = all(v["ok"] for v in out.values() if isinstance(v, dict))
+    return out
+
+
+CHECKS = {"walk": walk, "wave": wave, "salsa": salsa, "crowd": crowd}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m core.sanity", description=__doc__)
+    p.add_argument("--checkpoint", default=str(default_checkpoint()))
+    p.add_argument("--seeds", type=int, default=5)
+    p.add_argument("--steps", type=int, default=50)
+    p.add_argument("--json", help="also write the results here")
+    args = p.parse_args(argv)
+    gen = Generator(args.checkpoint)
+    report = {}
+    for name, check in CHECKS.items():
+        runs = [check(gen, seed, args.steps) for seed in range(args.seeds if name != "crowd" else 1)]
+        keys = [k for k in runs[0] if k != "pass" and not isinstance(runs[0][k], dict)]
+        summary = {k: round(float(np.mean([r[k] for r in runs])), 3) for k in keys}
+        summary["passed_seeds"] = f"{sum(r['pass'] for r in runs)}/{len(runs)}"
+        if name == "crowd":
+            summary.update({k: v for k, v in runs[0].items() if isinstance(v, dict)})
+        report[name] = summary
+        print(f"{name:<6} {json.dumps(summary)}", flush=True)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"checkpoint": args.checkpoint, "steps": args.steps, "results": report}, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

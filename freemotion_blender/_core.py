@@ -1,0 +1,40 @@
+"""The one place the add-on imports FreeMotion's core from.
+
+In the built extension core travels inside this package (``<package>.core``) and is imported
+relatively, as Blender's extension rules require; in a source checkout it is the top-level
+``core`` package beside ``freemotion_blender``. The choice is made once, here, by asking the
+import system which of the two exists, so no other module needs a fallback or a sys.path edit.
+
+Only the numpy-only core modules are imported eagerly: ``generate`` (and through it torch) is
+loaded on demand, so the add-on registers in a Blender that has no torch yet.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+from types import ModuleType
+
+EMBEDDED = importlib.util.find_spec(f"{__package__}.core") is not None
+if not EMBEDDED and importlib.util.find_spec("core") is None:
+    raise ImportError(
+        "FreeMotion's core package was not found: install the add-on from the zip that build.py "
+        "makes, or run from the root of a source checkout."
+    )
+
+
+def load(name: str) -> ModuleType:
+    """Import the core submodule ``name`` (for example ``"generate"`` or ``"bvh"``)."""
+    if EMBEDDED:
+        return importlib.import_module(f".core.{name}", __package__)
+    return importlib.import_module(f"core.{name}")
+
+
+def torch_installed() -> bool:
+    """True when torch can be imported, found without importing it (that takes seconds)."""
+    return importlib.util.find_spec("torch") is not None
+
+
+scene = load("scene")
+skeleton = load("skeleton")
+layout = load("layout")

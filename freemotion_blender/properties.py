@@ -1,0 +1,185 @@
+"""What the FreeMotion panel edits: the characters of a scene, the shared prompt, sampler settings.
+
+Scene data (saved in the .blend, part of undo): ``scene.freemotion``. Run status (progress, the
+status line) lives on the window manager, ``window_manager.freemotion_status``, so it is neither
+saved nor rolled back by undo.
+"""
+
+from __future__ import annotations
+
+import bpy
+from bpy.props import (
+    BoolProperty,
+    CollectionProperty,
+    FloatProperty,
+    IntProperty,
+    PointerProperty,
+    StringProperty,
+)
+
+from ._core import scene as core_scene
+
+SEED_MAX = 2**31 - 1
+FRAME_LIMIT = 1048574  # Blender's MAXFRAME
+
+
+def _is_armature(_self, obj) -> bool:
+    return obj.type == 'ARMATURE'
+
+
+def _is_curve(_self, obj) -> bool:
+    return obj.type == 'CURVE'
+
+
+def _is_placement(_self, obj) -> bool:
+    return obj.type in {'ARMATURE', 'EMPTY'}
+
+
+class FREEMOTION_PG_character(bpy.types.PropertyGroup):
+    """One person of the scene; list order is generation order (person k sees persons 1..k-1)."""
+
+    name: StringProperty(
+        name="Name",
+        description="Name of the character; a rig created for it gets this name",
+        default="Character",
+    )
+    prompt: StringProperty(
+        name="Prompt",
+        description="What this character does, in plain English (for example: a person waves with the right hand)",
+        default="",
+    )
+    start_frame: IntProperty(
+        name="Start Frame",
+        description="Scene frame at which this character's motion starts",
+        default=1,
+        min=-FRAME_LIMIT,
+        max=FRAME_LIMIT,
+    )
+    seconds: FloatProperty(
+        name="Length",
+        description="Length of the generated motion in seconds",
+        default=4.0,
+        min=core_scene.MIN_SECONDS,
+        max=core_scene.MAX_SECONDS,
+        step=50,
+        precision=1,
+        subtype='TIME_ABSOLUTE',
+        unit='TIME_ABSOLUTE',
+    )
+    target: PointerProperty(
+        name="Armature",
+        description="Armature to key; leave empty to create a new FreeMotion rig for this character",
+        type=bpy.types.Object,
+        poll=_is_armature,
+    )
+    path: PointerProperty(
+        name="Path",
+        description="Optional curve the character's pelvis follows over its length (start to end)",
+        type=bpy.types.Object,
+        poll=_is_curve,
+    )
+    placement: PointerProperty(
+        name="Start At",
+        description=(
+            "Optional armature or empty whose location and heading (its -Y axis) the character starts at; "
+            "empty: the first character starts at the origin facing -Y, later ones where the model puts them"
+        ),
+        type=bpy.types.Object,
+        poll=_is_placement,
+    )
+    seed: IntProperty(
+        name="Seed",
+        description="Random seed of this character's motion; change it for a different take of the same prompt",
+        default=0,
+        min=0,
+        max=SEED_MAX,
+    )
+
+
+class FREEMOTION_PG_sampler(bpy.types.PropertyGroup):
+    """Diffusion sampler settings (the defaults come from the add-on preferences)."""
+
+    steps: IntProperty(
+        name="Steps",
+        description="Denoising steps per character: more is slower and usually a little cleaner",
+        default=50,
+        min=1,
+        max=1000,
+        soft_min=5,
+        soft_max=200,
+    )
+    guidance_scale: FloatProperty(
+        name="Guidance",
+        description="Classifier-free guidance scale: how strongly the motion follows the prompt",
+        default=3.5,
+        min=0.0,
+        max=20.0,
+        soft_max=10.0,
+        step=10,
+        precision=2,
+    )
+    control_strength: FloatProperty(
+        name="Path Strength",
+        description="How strongly characters with a path curve are pulled onto it",
+        default=1.0,
+        min=0.0,
+        max=10.0,
+        soft_max=4.0,
+        step=10,
+        precision=2,
+    )
+
+
+class FREEMOTION_PG_scene(bpy.types.PropertyGroup):
+    """Everything the FreeMotion panel edits for one scene."""
+
+    characters: CollectionProperty(type=FREEMOTION_PG_character, name="Characters")
+    active_index: IntProperty(
+        name="Active Character",
+        description="Index of the character shown in the panel",
+        default=0,
+        min=0,
+    )
+    interaction: StringProperty(
+        name="Interaction",
+        description="Optional prompt shared by all characters, describing how they interact",
+        default="",
+    )
+    sampler: PointerProperty(type=FREEMOTION_PG_sampler, name="Sampler")
+
+
+class FREEMOTION_PG_status(bpy.types.PropertyGroup):
+    """Progress of the running generation, written on the main thread by the modal operator."""
+
+    running: BoolProperty(name="Running", description="A generation is in progress", default=False)
+    person: IntProperty(name="Character", description="Character being generated (from 1)", default=0, min=0)
+    person_count: IntProperty(name="Characters", description="Characters in this run", default=0, min=0)
+    step: IntProperty(name="Step", description="Denoising step of the current character", default=0, min=0)
+    step_count: IntProperty(name="Steps", description="Denoising steps per character", default=0, min=0)
+    message: StringProperty(name="Status", description="What the last or current run is doing", default="")
+    is_error: BoolProperty(name="Failed", description="The last run ended with an error", default=False)
+
+    def fraction(self) -> float:
+        """Overall progress 0..1 across all characters."""
+        if not self.person_count or not self.step_count:
+            return 0.0
+        done = (max(self.person, 1) - 1) * self.step_count + self.step
+        return min(1.0, done / (self.person_count * self.step_count))
+
+
+classes = (
+    FREEMOTION_PG_character,
+    FREEMOTION_PG_sampler,
+    FREEMOTION_PG_scene,
+    FREEMOTION_PG_status,
+)
+
+
+def register_properties() -> None:
+    bpy.types.Scene.freemotion = PointerProperty(type=FREEMOTION_PG_scene, name="FreeMotion")
+    bpy.types.WindowManager.freemotion_status = PointerProperty(type=FREEMOTION_PG_status, name="FreeMotion Status")
+
+
+def unregister_properties() -> None:
+    del bpy.types.WindowManager.freemotion_status
+    del bpy.types.Scene.freemotion
