@@ -17,6 +17,7 @@ import torch
 from . import layout, motion
 from .model.checkpoint import Checkpoint, load_checkpoint
 from .model.control import ControlSignal, explicit_guidance
+from .model.implicit import hint_from_signal
 from .model.sampler import ddim_sample, guided_denoiser, guided_denoiser_unbatched
 from .rotations import y_rotation
 from .scene import (
@@ -113,6 +114,11 @@ class Generator:
                 cond[0, i, :n] = torch.from_numpy(self.normalizer.normalize(c[:n]).astype(np.float32))
                 cond_mask[0, i, :n] = True
             kwargs.update(cond=cond, cond_mask=cond_mask)
+        if signal is not None and settings.implicit_control and self.model.has_control_branch:
+            # The trained control branch reads the path as a hint on the joint's x and z (height free);
+            # both halves of classifier-free guidance get it. Explicit guidance below may add to it.
+            hint, hint_mask = hint_from_signal(signal, self.normalizer.mean, self.normalizer.std)
+            kwargs.update(hint=hint[None], hint_mask=hint_mask[None])
         guide = guided_denoiser if self.batched_guidance else guided_denoiser_unbatched
         denoise = guide(self.model, text, settings.guidance_scale, **kwargs)
         gen = torch.Generator().manual_seed(int(seed))

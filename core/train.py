@@ -1,4 +1,5 @@
-"""``python -m core.train``: stage 1 (generation module) or stage 2 (interaction module).
+"""``python -m core.train``: stage 1 (generation module), stage 2 (interaction module) or stage 3
+(the spatial control branch, on single people with random joint hints; everything else frozen).
 
 A plain loop: sample a batch, embed its texts (cached), one AdamW step, an EMA of the weights.
 Every few minutes it writes ``last.safetensors`` (EMA weights, loadable by generation) and
@@ -26,6 +27,7 @@ from safetensors.torch import load_file, save_file
 
 from . import text as text_module
 from .data.dataset import Cache, PairMotionDataset, SingleMotionDataset, collate
+from .data.hints import HintMotionDataset
 from .model.checkpoint import load_checkpoint, save_checkpoint
 from .model.config import ModelConfig
 from .model.freemotion import FreeMotion
@@ -81,6 +83,8 @@ class Trainer:
         data_seed = args.seed * 1000 + self.rank
         if args.stage == 1:
             self.data = SingleMotionDataset(self.cache, "train", seed=data_seed)
+        elif args.stage == 3:
+            self.data = HintMotionDataset(self.cache, "train", seed=data_seed)
         else:
             self.data = PairMotionDataset(
                 self.cache, "train", seed=data_seed, real_fraction=args.real_fraction
@@ -106,6 +110,11 @@ class Trainer:
                 raise SystemExit("stage 2 needs --init <stage-1 checkpoint>")
             model = load_checkpoint(a.init).model
             model.init_interaction_from_generation()
+        elif a.stage == 3:
+            if not a.init:
+                raise SystemExit("stage 3 needs --init <stage-2 checkpoint>")
+            # A fresh branch copied from the generation module; a checkpoint that has one keeps it.
+            model = load_checkpoint(a.init).model.with_control_branch()
         else:
             overrides = {
                 "latent_dim": a.latent_dim,
@@ -236,10 +245,12 @@ class Trainer:
 
 def parse_args(argv=None):
     p = argparse.ArgumentParser(prog="python -m core.train", description=__doc__)
-    p.add_argument("--stage", type=int, choices=(1, 2), required=True)
+    p.add_argument("--stage", type=int, choices=(1, 2, 3), required=True)
     p.add_argument("--cache", type=Path, default=REPO / "cache" / "dataset")
     p.add_argument("--out", type=Path, required=True, help="run folder (checkpoints, train.log)")
-    p.add_argument("--init", type=Path, help="stage 2: the stage-1 checkpoint to start from")
+    p.add_argument(
+        "--init", type=Path, help="stage 2: the stage-1 checkpoint to start from; stage 3: the stage-2 one"
+    )
     p.add_argument("--size", choices=("small", "paper"), default="small")
     p.add_argument("--latent-dim", type=int)
     p.add_argument("--layers", type=int)

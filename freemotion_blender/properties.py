@@ -20,19 +20,20 @@ from bpy.props import (
 from ._core import scene as core_scene
 
 SEED_MAX = 2**31 - 1
+SAMPLER_DEFAULTS = core_scene.SamplerSettings()  # core's defaults are the add-on's defaults
 FRAME_LIMIT = 1048574  # Blender's MAXFRAME
 
 
 def _is_armature(_self, obj) -> bool:
-    return obj.type == 'ARMATURE'
+    return obj.type == "ARMATURE"
 
 
 def _is_curve(_self, obj) -> bool:
-    return obj.type == 'CURVE'
+    return obj.type == "CURVE"
 
 
 def _is_placement(_self, obj) -> bool:
-    return obj.type in {'ARMATURE', 'EMPTY'}
+    return obj.type in {"ARMATURE", "EMPTY"}
 
 
 class FREEMOTION_PG_character(bpy.types.PropertyGroup):
@@ -45,12 +46,15 @@ class FREEMOTION_PG_character(bpy.types.PropertyGroup):
     )
     prompt: StringProperty(
         name="Prompt",
-        description="What this character does, in plain English (for example: a person waves with the right hand)",
+        description="What this character does, in plain English (for example: a person waves hello)",
         default="",
     )
     start_frame: IntProperty(
         name="Start Frame",
-        description="Scene frame at which this character's motion starts",
+        description=(
+            "Scene frame of this character's first key (characters are generated as if they start "
+            "together: this only shifts the keys in time)"
+        ),
         default=1,
         min=-FRAME_LIMIT,
         max=FRAME_LIMIT,
@@ -63,14 +67,23 @@ class FREEMOTION_PG_character(bpy.types.PropertyGroup):
         max=core_scene.MAX_SECONDS,
         step=50,
         precision=1,
-        subtype='TIME_ABSOLUTE',
-        unit='TIME_ABSOLUTE',
+        subtype="TIME_ABSOLUTE",
+        unit="TIME_ABSOLUTE",
     )
     target: PointerProperty(
         name="Armature",
         description="Armature to key; leave empty to create a new FreeMotion rig for this character",
         type=bpy.types.Object,
         poll=_is_armature,
+    )
+    bone_map_file: StringProperty(
+        name="Bone Map",
+        description=(
+            "Optional JSON bone map (canonical joint -> bone name) for an armature whose bone names "
+            "are not recognised; empty: detect the rig from its bone names"
+        ),
+        default="",
+        subtype="FILE_PATH",
     )
     path: PointerProperty(
         name="Path",
@@ -89,7 +102,7 @@ class FREEMOTION_PG_character(bpy.types.PropertyGroup):
     )
     seed: IntProperty(
         name="Seed",
-        description="Random seed of this character's motion; change it for a different take of the same prompt",
+        description="Random seed of this character's motion; change it for another take of the same prompt",
         default=0,
         min=0,
         max=SEED_MAX,
@@ -102,7 +115,7 @@ class FREEMOTION_PG_sampler(bpy.types.PropertyGroup):
     steps: IntProperty(
         name="Steps",
         description="Denoising steps per character: more is slower and usually a little cleaner",
-        default=50,
+        default=SAMPLER_DEFAULTS.steps,
         min=1,
         max=1000,
         soft_min=5,
@@ -111,7 +124,7 @@ class FREEMOTION_PG_sampler(bpy.types.PropertyGroup):
     guidance_scale: FloatProperty(
         name="Guidance",
         description="Classifier-free guidance scale: how strongly the motion follows the prompt",
-        default=3.5,
+        default=SAMPLER_DEFAULTS.guidance_scale,
         min=0.0,
         max=20.0,
         soft_max=10.0,
@@ -121,7 +134,7 @@ class FREEMOTION_PG_sampler(bpy.types.PropertyGroup):
     control_strength: FloatProperty(
         name="Path Strength",
         description="How strongly characters with a path curve are pulled onto it",
-        default=1.0,
+        default=SAMPLER_DEFAULTS.control_strength,
         min=0.0,
         max=10.0,
         soft_max=4.0,
@@ -133,7 +146,11 @@ class FREEMOTION_PG_sampler(bpy.types.PropertyGroup):
 class FREEMOTION_PG_scene(bpy.types.PropertyGroup):
     """Everything the FreeMotion panel edits for one scene."""
 
-    characters: CollectionProperty(type=FREEMOTION_PG_character, name="Characters")
+    characters: CollectionProperty(
+        type=FREEMOTION_PG_character,
+        name="Characters",
+        description="The characters to generate, in generation order",
+    )
     active_index: IntProperty(
         name="Active Character",
         description="Index of the character shown in the panel",
@@ -145,7 +162,9 @@ class FREEMOTION_PG_scene(bpy.types.PropertyGroup):
         description="Optional prompt shared by all characters, describing how they interact",
         default="",
     )
-    sampler: PointerProperty(type=FREEMOTION_PG_sampler, name="Sampler")
+    sampler: PointerProperty(
+        type=FREEMOTION_PG_sampler, name="Sampler", description="Diffusion sampler settings of this scene"
+    )
 
 
 class FREEMOTION_PG_status(bpy.types.PropertyGroup):
@@ -176,8 +195,16 @@ classes = (
 
 
 def register_properties() -> None:
-    bpy.types.Scene.freemotion = PointerProperty(type=FREEMOTION_PG_scene, name="FreeMotion")
-    bpy.types.WindowManager.freemotion_status = PointerProperty(type=FREEMOTION_PG_status, name="FreeMotion Status")
+    bpy.types.Scene.freemotion = PointerProperty(
+        type=FREEMOTION_PG_scene,
+        name="FreeMotion",
+        description="FreeMotion characters and settings of this scene",
+    )
+    bpy.types.WindowManager.freemotion_status = PointerProperty(
+        type=FREEMOTION_PG_status,
+        name="FreeMotion Status",
+        description="Progress of the running FreeMotion generation",
+    )
 
 
 def unregister_properties() -> None:

@@ -180,6 +180,9 @@ def collate(samples: list[dict], normalizer: motion.Normalizer) -> dict:
     if has_cond:
         out["cond"] = np.zeros((B, 1, T, layout.FEATURE_DIM), np.float32)
         out["cond_mask"] = np.zeros((B, 1, T), bool)
+    has_hint = "hint_mask" in samples[0]  # stage 3: controlled coordinates [T, 66], False on padding
+    if has_hint:
+        out["hint_mask"] = np.zeros((B, T, samples[0]["hint_mask"].shape[-1]), bool)
     for i, s in enumerate(samples):
         n = len(s["motion"])
         out["motion"][i, :n] = normalizer.normalize(s["motion"])
@@ -187,6 +190,8 @@ def collate(samples: list[dict], normalizer: motion.Normalizer) -> dict:
         if has_cond:
             out["cond"][i, 0, :n] = normalizer.normalize(s["cond"])
             out["cond_mask"][i, 0, :n] = True
+        if has_hint:
+            out["hint_mask"][i, :n] = s["hint_mask"]
     batch = {k: torch.from_numpy(v) for k, v in out.items()}
     batch["texts"] = [s["text"] for s in samples]
     batch["interactions"] = [s["interaction"] for s in samples]

@@ -22,6 +22,10 @@ DEFAULT_LOSS_WEIGHTS = {
 # Fields that change the shapes of the weights (a checkpoint cannot be loaded into another value).
 ARCHITECTURE_FIELDS = ("input_dim", "latent_dim", "num_layers", "num_heads", "ff_size", "text_dim")
 
+# Fields added after checkpoints were first written: a config without them means their default
+# (checkpoints of that time had no control branch). Every other field must still be present.
+LATER_FIELDS = ("control_branch", "hint_drop")
+
 
 @dataclass
 class ModelConfig:
@@ -39,6 +43,10 @@ class ModelConfig:
     text_drop: float = 0.1  # training only: text vector -> 0, per sample
     cond_drop: float = 0.1  # training only: a condition person hidden, per sample and person
     loss_weights: dict = field(default_factory=lambda: dict(DEFAULT_LOSS_WEIGHTS))
+    # Implicit spatial control (reference §3.4): a trained ControlNet branch fed with joint hints.
+    # Off, the state dict is exactly that of a model without it.
+    control_branch: bool = False
+    hint_drop: float = 0.1  # stage 3 training only: a sample's hint emptied, per sample
 
     def __post_init__(self):
         if self.latent_dim % self.num_heads:
@@ -49,6 +57,8 @@ class ModelConfig:
         if unknown:
             raise ValueError(f"unknown loss weights: {sorted(unknown)}")
         self.loss_weights = {**DEFAULT_LOSS_WEIGHTS, **self.loss_weights}
+        if not 0.0 <= self.hint_drop <= 1.0:
+            raise ValueError(f"hint_drop {self.hint_drop} is not a probability")
 
     @classmethod
     def paper(cls, **overrides) -> ModelConfig:
@@ -66,13 +76,18 @@ class ModelConfig:
         return replace(cls(latent_dim=32, num_layers=2, num_heads=2, ff_size=64, text_dim=16), **overrides)
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """Later fields at their defaults are left out, so a model without a control branch writes
+        the same config as before they existed (and code of that time can still read it)."""
+        d = asdict(self)
+        defaults = {f.name: f.default for f in fields(self)}
+        return {k: v for k, v in d.items() if k not in LATER_FIELDS or v != defaults[k]}
 
     @classmethod
     def from_dict(cls, d: dict) -> ModelConfig:
-        """Strict: every field must be present and no other, so a config of another version is caught."""
+        """Strict: every field must be present and no other, so a config of another version is caught;
+        only the ``LATER_FIELDS`` may be missing (older checkpoints), and then take their defaults."""
         names = {f.name for f in fields(cls)}
-        missing, unknown = sorted(names - set(d)), sorted(set(d) - names)
+        missing, unknown = sorted(names - set(d) - set(LATER_FIELDS)), sorted(set(d) - names)
         if missing or unknown:
             raise ValueError(f"model config does not match: missing {missing}, unknown {unknown}")
         return cls(**{k: (dict(v) if k == "loss_weights" else v) for k, v in d.items()})

@@ -50,10 +50,13 @@ class Denoiser(nn.Module):
         cond_mask: torch.Tensor | None = None,
         injections: list[torch.Tensor] | None = None,
         return_features: bool = False,
+        hint_features: torch.Tensor | None = None,
     ):
         """x [B,T,262] noisy target, t [B] diffusion index, text [B,text_dim], mask [B,T] (True = valid
         frame), conditions [B,P,T,262] clean people (P >= 0) with cond_mask [B,P,T] (None = all valid),
-        injections: one [B,T,D] per block added to the target tokens after that block.
+        injections: one [B,T,D] per block added to the target tokens after that block,
+        hint_features [B,T,D] added to the target's token features before the first block (the
+        spatial control branch's encoded hint).
 
         Returns x0 [B,T,262], or with ``return_features`` the per-block target features [[B,T,D]].
         """
@@ -62,6 +65,8 @@ class Denoiser(nn.Module):
             raise ValueError(f"{T} frames exceed the positional table ({self.pe.shape[0]})")
         e = self.time_embed(self.pe[t]) + self.text_embed(text)  # [B, D]
         h = self.motion_embed(x) + self.pe[:T]  # [B, T, D]
+        if hint_features is not None:
+            h = h + hint_features
         target_pad = ~mask.bool()
         all_pad = target_pad
         if conditions is not None and conditions.shape[1] > 0:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import torch
 
+from .implicit import drop_hints, hint_error, hint_from_motion
 from .losses import interaction_losses, target_losses
 
 
@@ -58,12 +59,20 @@ def training_loss(model, schedule: Schedule, batch: dict, stage: int, normalizer
     """One diffusion training objective. Returns (total, {term: detached unweighted value}).
 
     batch: "motion" [B,T,262] normalised, "mask" [B,T] bool, "text" [B,text_dim]; stage 2 also
-    "cond" [B,P,T,262] normalised and "cond_mask" [B,P,T] bool. ``normalizer`` has ``mean``/``std``
-    ([262], numpy or torch). Stage 1 ignores any "cond" in the batch.
+    "cond" [B,P,T,262] normalised and "cond_mask" [B,P,T] bool; stage 3 "hint_mask" [B,T,66] bool,
+    the controlled coordinates, whose hint is the clip's own positions. ``normalizer`` has
+    ``mean``/``std`` ([262], numpy or torch). Stages 1 and 3 ignore any "cond" in the batch.
+
+    Stage 3 (the control branch) uses the stage-1 losses: the hint is the ground truth, so meeting
+    it is part of denoising. Its "hint_m" term (metres off the hint, all timesteps) is reported,
+    not optimised. ``config.hint_drop`` of the samples lose their whole hint but still run through
+    the branch, which so learns to leave a motion alone when nothing is controlled.
     """
-    if stage not in (1, 2):
-        raise ValueError(f"stage must be 1 or 2, not {stage}")
+    if stage not in (1, 2, 3):
+        raise ValueError(f"stage must be 1, 2 or 3, not {stage}")
     config = model.config
+    if stage == 3 and not config.control_branch:
+        raise ValueError("stage 3 trains the control branch, which this model does not have")
     x0, mask, text = batch["motion"], batch["mask"].bool(), batch["text"].to(batch["motion"].dtype)
     B = x0.shape[0]
     t = torch.randint(0, schedule.num_steps, (B,), generator=generator, device=x0.device)
@@ -74,6 +83,10 @@ def training_loss(model, schedule: Schedule, batch: dict, stage: int, normalizer
     if stage == 2:
         cond, cond_mask = batch["cond"], batch["cond_mask"].bool()
         pred = model(x_t, t, text, mask, cond, drop_people(cond_mask, config.cond_drop, generator))
+    elif stage == 3:
+        hint_mask = drop_hints(batch["hint_mask"].bool() & mask[..., None], config.hint_drop, generator)
+        hint = hint_from_motion(x0, hint_mask)
+        pred = model(x_t, t, text, mask, hint=hint, hint_mask=hint_mask, gate_hints=False)
     else:
         pred = model(x_t, t, text, mask)
 
@@ -82,4 +95,6 @@ def training_loss(model, schedule: Schedule, batch: dict, stage: int, normalizer
     if stage == 2:
         terms.update(interaction_losses(pred, x0, cond, mask, cond_mask, weight, normalizer))
     total = sum(config.loss_weights[k] * v for k, v in terms.items())
+    if stage == 3:
+        terms["hint_m"] = hint_error(pred, hint, hint_mask, normalizer.std)
     return total, {k: v.detach() for k, v in terms.items()}

@@ -1,0 +1,330 @@
+"""Headless FreeMotion: prompts in; a .blend with one keyed rig per character, a preview, BVH out.
+
+    python -m freemotion_blender.cli --character "a person waves" \\
+        --character "a person walks to them" [--interaction "..."] [--seconds 4] [--steps 50] \\
+        [--seed 0] [--checkpoint PATH] --out scene.blend [--preview preview.png] [--bvh-dir DIR]
+
+Needs only the bpy module (and core's dependencies). It goes through the same plan/run/apply
+stages as the panel's Generate button, so a .blend from here is what the add-on makes.
+On failure it prints one line, ``freemotion: error: …``, and exits with status 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+CLI_FPS = 30
+PREVIEW_FRAMES = 4  # tiles of the contact sheet
+PREVIEW_SIZE = (480, 360)  # one tile
+CHARACTER_COLORS = (
+    (0.85, 0.35, 0.25),
+    (0.25, 0.5, 0.85),
+    (0.35, 0.7, 0.35),
+    (0.85, 0.7, 0.2),
+    (0.6, 0.4, 0.8),
+)
+
+
+class CLIError(Exception):
+    """A failure outside generation (an unwritable output path, a failed render)."""
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="python -m freemotion_blender.cli",
+        description="Generate interacting characters from text and save them as a .blend (and BVH).",
+    )
+    parser.add_argument(
+        "--character",
+        action="append",
+        required=True,
+        metavar="PROMPT",
+        help="one character's prompt; repeat for more characters (each reacts to those before it)",
+    )
+    parser.add_argument("--interaction", default="", help="optional prompt shared by all characters")
+    parser.add_argument("--seconds", type=float, default=4.0, help="length of every character (1-10 s)")
+    parser.add_argument("--steps", type=int, default=50, help="denoising steps per character")
+    parser.add_argument("--guidance", type=float, default=None, help="classifier-free guidance scale")
+    parser.add_argument("--seed", type=int, default=0, help="seed of character 1; character k uses seed+k-1")
+    parser.add_argument("--checkpoint", type=Path, default=None, help="model checkpoint (default: embedded)")
+    parser.add_argument("--threads", type=int, default=0, help="CPU threads for torch (0: torch's default)")
+    parser.add_argument("--out", type=Path, required=True, help="the .blend file to write")
+    parser.add_argument("--preview", type=Path, default=None, help="write a PNG contact sheet of the motion")
+    parser.add_argument("--bvh-dir", type=Path, default=None, help="write one BVH file per character here")
+    return parser.parse_args(argv)
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "_", text.lower()).strip("_")[:40] or "character"
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """Ranges the panel's fields would clamp silently; here they are errors."""
+    from ._core import scene as core_scene
+
+    lo, hi = core_scene.MIN_SECONDS, core_scene.MAX_SECONDS
+    if not lo <= args.seconds <= hi:
+        raise core_scene.InvalidInput(f"--seconds must be between {lo:g} and {hi:g}, not {args.seconds:g}.")
+    if not 1 <= args.steps <= 1000:
+        raise core_scene.InvalidInput(f"--steps must be between 1 and 1000, not {args.steps}.")
+    if args.seed < 0:
+        raise core_scene.InvalidInput(f"--seed must be 0 or more, not {args.seed}.")
+    if args.guidance is not None and not 0.0 <= args.guidance <= 20.0:
+        raise core_scene.InvalidInput(f"--guidance must be between 0 and 20, not {args.guidance:g}.")
+    if args.out.suffix.lower() != ".blend":
+        raise core_scene.InvalidInput(f"--out must name a .blend file, not {args.out}.")
+
+
+def fill_scene(scene, args: argparse.Namespace) -> None:
+    """The panel's properties, set as a user would set them."""
+    settings = scene.freemotion
+    settings.characters.clear()
+    for k, prompt in enumerate(args.character):
+        item = settings.characters.add()
+        item.name = f"Character {k + 1}"
+        item.prompt = prompt
+        item.seconds = args.seconds
+        item.start_frame = 1
+        item.seed = args.seed + k
+    settings.interaction = args.interaction
+    settings.sampler.steps = args.steps
+    if args.guidance is not None:
+        settings.sampler.guidance_scale = args.guidance
+
+
+def _progress(person: int, count: int, step: int, steps: int) -> None:
+    if step == steps or step == 1 or step % 10 == 0:
+        print(f"freemotion: character {person + 1}/{count}, step {step}/{steps}", file=sys.stderr, flush=True)
+
+
+def write_bvh(motions, characters, folder: Path) -> list[Path]:
+    from ._core import load
+
+    bvh = load("bvh")
+    folder.mkdir(parents=True, exist_ok=True)
+    out = []
+    for k, (motion, character) in enumerate(zip(motions, characters, strict=True), 1):
+        clip = bvh.canonical_clip(motion.rotations, motion.root_translation, motion.offsets, fps=motion.fps)
+        out.append(bvh.write(folder / f"{k:02d}_{_slug(character.name)}.bvh", clip))
+    return out
+
+
+# -- the scene around the characters (camera, light) and the preview --------------------------------
+
+
+def _joint_points(motions) -> np.ndarray:
+    """Every joint of every frame of every character, Blender world space, [N, 3]."""
+    from ._core import skeleton
+
+    return np.concatenate([skeleton.model_to_blender(m.positions).reshape(-1, 3) for m in motions])
+
+
+def add_camera_and_light(scene, motions) -> None:
+    """An orthographic camera from the front-right and above that frames every joint of every
+    frame (with a margin), and a sun."""
+    import bpy
+    from mathutils import Vector
+
+    points = _joint_points(motions)
+    points = np.concatenate([points, points * np.array([1.0, 1.0, 0.0])])  # and their shadows' feet
+    toward_camera = Vector((0.5, -1.0, 0.45)).normalized()
+    rotation = (-toward_camera).to_track_quat("-Z", "Y")
+    right, up = rotation @ Vector((1.0, 0.0, 0.0)), rotation @ Vector((0.0, 1.0, 0.0))
+    across = points @ np.array(right)
+    along = points @ np.array(up)
+    middle = right * float(across.max() + across.min()) / 2 + up * float(along.max() + along.min()) / 2
+    extent = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
+    aspect = PREVIEW_SIZE[0] / PREVIEW_SIZE[1]
+    camera = bpy.data.objects.new("FreeMotion Camera", bpy.data.cameras.new("FreeMotion Camera"))
+    camera.data.type = "ORTHO"
+    camera.data.ortho_scale = 1.15 * max(float(np.ptp(across)), float(np.ptp(along)) * aspect, 1.0)
+    camera.data.clip_end = 10.0 * extent + 100.0
+    camera.location = middle + toward_camera * (2.0 * extent + 10.0)
+    camera.rotation_euler = rotation.to_euler()
+    scene.collection.objects.link(camera)
+    scene.camera = camera
+    scene.render.resolution_x, scene.render.resolution_y = PREVIEW_SIZE
+    sun = bpy.data.objects.new("FreeMotion Sun", bpy.data.lights.new("FreeMotion Sun", "SUN"))
+    sun.rotation_euler = (math.radians(50), 0.0, math.radians(30))
+    scene.collection.objects.link(sun)
+
+
+def add_preview_bodies(scene, armatures) -> list:
+    """A mesh per armature with one octahedron per bone, skinned to it: armatures do not render."""
+    import bmesh
+    import bpy
+
+    made = []
+    for k, armature in enumerate(armatures):
+        mesh = bpy.data.meshes.new(f"{armature.name} preview")
+        obj = bpy.data.objects.new(f"{armature.name} preview", mesh)
+        bm = bmesh.new()
+        groups = []
+        for bone in armature.data.bones:
+            head, tail = bone.head_local, bone.tail_local
+            axis = tail - head
+            length = axis.length
+            if length < 1e-4:
+                continue
+            width = min(0.18 * length, 0.06)
+            x = bone.x_axis * width
+            z = bone.z_axis * width
+            mid = head + axis * 0.2
+            verts = [bm.verts.new(p) for p in (head, mid + x, mid + z, mid - x, mid - z, tail)]
+            h, a, b, c, d, t = verts
+            for face in (
+                (h, a, b),
+                (h, b, c),
+                (h, c, d),
+                (h, d, a),
+                (t, b, a),
+                (t, c, b),
+                (t, d, c),
+                (t, a, d),
+            ):
+                bm.faces.new(face)
+            groups.append((bone.name, verts))
+        bm.verts.index_update()
+        bm.to_mesh(mesh)
+        bm.free()
+        offset = 0
+        for name, verts in groups:
+            group = obj.vertex_groups.new(name=name)
+            group.add(list(range(offset, offset + len(verts))), 1.0, "REPLACE")
+            offset += len(verts)
+        obj.parent = armature
+        modifier = obj.modifiers.new("Armature", "ARMATURE")
+        modifier.object = armature
+        obj.color = (*CHARACTER_COLORS[k % len(CHARACTER_COLORS)], 1.0)
+        scene.collection.objects.link(obj)
+        made.append(obj)
+    ground = bpy.data.objects.new("preview ground", bpy.data.meshes.new("preview ground"))
+    bm = bmesh.new()
+    bmesh.ops.create_grid(bm, x_segments=1, y_segments=1, size=20.0)
+    bm.to_mesh(ground.data)
+    bm.free()
+    ground.color = (0.55, 0.55, 0.55, 1.0)
+    scene.collection.objects.link(ground)
+    made.append(ground)
+    return made
+
+
+def render_preview(scene, frames: list[int], path: Path) -> Path:
+    """Workbench renders of ``frames`` (it runs headless), tiled into one PNG contact sheet."""
+    import bpy
+
+    render = scene.render
+    scene.render.engine = "BLENDER_WORKBENCH"
+    shading = scene.display.shading
+    shading.light = "STUDIO"
+    shading.color_type = "OBJECT"
+    shading.show_shadows = True
+    render.resolution_x, render.resolution_y = PREVIEW_SIZE
+    render.resolution_percentage = 100
+    render.image_settings.file_format = "PNG"
+    render.image_settings.color_mode = "RGBA"
+    w, h = PREVIEW_SIZE
+    cols = 2 if len(frames) > 1 else 1
+    rows = math.ceil(len(frames) / cols)
+    sheet = np.ones((rows * h, cols * w, 4), dtype=np.float32)
+    with tempfile.TemporaryDirectory() as tmp:
+        for i, frame in enumerate(frames):
+            scene.frame_set(frame)
+            render.filepath = str(Path(tmp) / f"frame_{i:02d}.png")
+            bpy.ops.render.render(write_still=True, scene=scene.name)
+            image = bpy.data.images.load(render.filepath)
+            pixels = np.empty(w * h * 4, dtype=np.float32)
+            image.pixels.foreach_get(pixels)
+            bpy.data.images.remove(image)
+            r, c = divmod(i, cols)
+            row0 = (rows - 1 - r) * h  # Blender images are bottom-up
+            tile = pixels.reshape(h, w, 4).copy()
+            tile[[0, -1], :, :3] = tile[:, [0, -1], :3] = 0.15  # a thin frame between tiles
+            sheet[row0 : row0 + h, c * w : (c + 1) * w] = tile
+    out = bpy.data.images.new("FreeMotion preview", cols * w, rows * h, alpha=True)
+    out.pixels.foreach_set(sheet.ravel())
+    out.filepath_raw = str(path)
+    out.file_format = "PNG"
+    out.save()
+    bpy.data.images.remove(out)
+    return path
+
+
+# -- main -------------------------------------------------------------------------------------------------
+
+
+def generate(args: argparse.Namespace) -> dict:
+    import bpy
+
+    from . import generation
+
+    check_args(args)
+    scene = bpy.context.scene
+    scene.render.fps, scene.render.fps_base = CLI_FPS, 1.0
+    fill_scene(scene, args)
+    plan = generation.build_plan(scene)
+    generation.check_request(plan, args.checkpoint)
+    motions = generation.run(plan, args.checkpoint, args.threads, progress=_progress)
+    summary = generation.apply(bpy.context, plan, motions)
+    armatures = [item.target for item in scene.freemotion.characters]
+    scene.frame_start = 1
+    scene.frame_end = max(
+        c.start_frame + len(m.positions) - 1 for c, m in zip(plan.characters, motions, strict=True)
+    )
+    add_camera_and_light(scene, motions)
+    result = {"summary": summary, "blend": args.out.resolve()}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    bpy.ops.wm.save_as_mainfile(filepath=str(args.out.resolve()), check_existing=False)
+    if args.bvh_dir is not None:
+        result["bvh"] = write_bvh(motions, plan.characters, args.bvh_dir)
+    if args.preview is not None:
+        # Preview bodies are added after saving: the .blend holds only what the add-on makes.
+        add_preview_bodies(scene, armatures)
+        span = scene.frame_end - scene.frame_start
+        frames = sorted(
+            {scene.frame_start + round(span * i / (PREVIEW_FRAMES - 1)) for i in range(PREVIEW_FRAMES)}
+        )
+        args.preview.parent.mkdir(parents=True, exist_ok=True)
+        result["preview"] = render_preview(scene, frames, args.preview.resolve())
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    import bpy
+
+    import freemotion_blender
+
+    from ._core import scene as core_scene
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)  # before registering: it resets the session
+    freemotion_blender.register()
+    try:
+        result = generate(args)
+    except core_scene.GenerationError as exc:
+        print(f"freemotion: error: {exc}", file=sys.stderr)
+        return 1
+    except (CLIError, OSError, RuntimeError) as exc:
+        print(f"freemotion: error: {type(exc).__name__}: {exc}".replace("\n", " "), file=sys.stderr)
+        return 1
+    finally:
+        # Registered classes must go before the interpreter exits (bpy 4.5 as a module hangs otherwise).
+        freemotion_blender.unregister()
+    print(f"freemotion: {result['summary']}")
+    print(f"freemotion: saved {result['blend']}")
+    for path in result.get("bvh", []):
+        print(f"freemotion: wrote {path}")
+    if "preview" in result:
+        print(f"freemotion: rendered {result['preview']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,316 @@
+"""Glue between the panel and core: scene properties in, a SceneRequest out; motions in, keys out.
+
+Three stages, each callable on its own (the operator, the command line and the tests use them):
+
+- :func:`build_plan` reads ``scene.freemotion`` and checks everything a user can fix, before any
+  work, raising :class:`core.scene.InvalidInput` with a message to show as is;
+- :func:`run` calls core's ``generate_scene`` (safe on a worker thread: it touches no bpy);
+- :func:`apply` keys the motions: all characters or none. Everything that can fail without
+  changing the scene (bone maps, retarget solves) runs first; what is written after that is
+  removed again if a later write fails, so no run leaves a half-keyed rig.
+
+Conventions: core's model space is Y up, metres, 30 fps; Blender (x, y, z) = model (x, -z, y),
+so a model ground point (x, z) is the Blender point (x, -z). A character faces along its
+object's -Y axis (the front view), which is model heading 0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import bone_maps, curves, keyframes, retarget, rig
+from ._core import layout, load
+from ._core import scene as core_scene
+
+FPS = layout.FPS
+MIN_PATH_LENGTH = 0.01  # metres along the ground; shorter curves are treated as degenerate
+InvalidInput = core_scene.InvalidInput
+
+
+@dataclass
+class CharacterPlan:
+    """What :func:`apply` needs to know about one character, by name (objects may be renamed or
+    removed while a modal run is in progress; they are looked up again when applying)."""
+
+    label: str  # "Character 2 ('Bob')", for messages
+    name: str
+    start_frame: int
+    target: str | None  # armature object name; None: create a rig
+    bone_map: object | None = None
+
+
+@dataclass
+class Plan:
+    scene: str
+    request: core_scene.SceneRequest
+    characters: list[CharacterPlan] = field(default_factory=list)
+
+
+# -- Blender space <-> model space ----------------------------------------------------------------
+
+
+def seconds_to_frames(seconds: float) -> int:
+    """Model frames (30 fps) for a length in seconds."""
+    return int(round(seconds * FPS))
+
+
+def ground_point(location) -> tuple[float, float]:
+    """Model ground (x, z) of a Blender world location."""
+    return float(location[0]), -float(location[1])
+
+
+def object_heading(obj) -> float:
+    """Model heading (radians about +Y, 0 faces model +Z) of an object facing its local -Y axis."""
+    forward = -np.asarray(obj.matrix_world.to_3x3().col[1], dtype=np.float64)
+    fx, fz = forward[0], -forward[1]  # onto the model ground plane
+    if math.hypot(fx, fz) < 1e-6:
+        return 0.0
+    return math.atan2(fx, fz)
+
+
+def placement_from_object(obj) -> core_scene.Placement:
+    x, z = ground_point(obj.matrix_world.translation)
+    return core_scene.Placement(x=x, z=z, heading=object_heading(obj))
+
+
+def path_from_curve(label: str, curve_obj, frames: int) -> np.ndarray:
+    """[frames, 2] model ground targets (x, z) along the curve, start to end, evenly by length."""
+    try:
+        ground = np.asarray(curves.sample_curve(curve_obj, frames), dtype=np.float64)
+    except (ValueError, RuntimeError) as exc:
+        raise InvalidInput(f"{label}: {exc}; fix the curve or clear the Path field.") from exc
+    length = float(np.linalg.norm(np.diff(ground, axis=0), axis=-1).sum()) if len(ground) > 1 else 0.0
+    if ground.shape != (frames, 2) or not np.isfinite(ground).all() or length < MIN_PATH_LENGTH:
+        raise InvalidInput(
+            f"{label}: the curve '{curve_obj.name}' has no length on the ground; draw a path that goes "
+            "somewhere, or clear the Path field."
+        )
+    return ground
+
+
+# -- stage 1: the plan ------------------------------------------------------------------------------
+
+
+def _label(k: int, item) -> str:
+    """How messages name a character: by its place in the list, and its name where it has its own."""
+    name = item.name.strip()
+    return f"Character {k} ('{name}')" if name and name != f"Character {k}" else f"Character {k}"
+
+
+def build_plan(scene) -> Plan:
+    """Read ``scene.freemotion`` into a request; raises InvalidInput for anything a user can fix."""
+    settings = scene.freemotion
+    if len(settings.characters) == 0:
+        raise InvalidInput("Add at least one character (the + button in the FreeMotion panel).")
+    people: list[core_scene.PersonSpec] = []
+    characters: list[CharacterPlan] = []
+    used_targets: dict[str, str] = {}
+    for k, item in enumerate(settings.characters, 1):
+        label = _label(k, item)
+        if not item.prompt.strip():
+            raise InvalidInput(f"{label} has an empty prompt: type what the character should do.")
+        frames = seconds_to_frames(item.seconds)
+        target_name = None
+        bone_map = None
+        if item.target is not None:
+            target = item.target
+            if target.type != "ARMATURE":
+                raise InvalidInput(
+                    f"{label}: '{target.name}' is not an armature; pick an armature or clear the field."
+                )
+            if target.name in used_targets:
+                raise InvalidInput(
+                    f"{label} and {used_targets[target.name]} both target '{target.name}'; "
+                    "give each character its own armature."
+                )
+            used_targets[target.name] = label
+            bone_map = _bone_map(label, target, item.bone_map_file.strip())
+            target_name = target.name
+        path = None
+        if item.path is not None:
+            if item.path.type != "CURVE":
+                raise InvalidInput(
+                    f"{label}: '{item.path.name}' is not a curve; pick a curve or clear the Path field."
+                )
+            path = path_from_curve(label, item.path, frames)
+        placement = None
+        if item.placement is not None:
+            if item.placement.type not in {"ARMATURE", "EMPTY"}:
+                raise InvalidInput(
+                    f"{label}: start placement '{item.placement.name}' must be an armature or an empty."
+                )
+            placement = placement_from_object(item.placement)
+        people.append(
+            core_scene.PersonSpec(
+                text=item.prompt.strip(), frames=frames, path=path, placement=placement, seed=item.seed
+            )
+        )
+        characters.append(
+            CharacterPlan(
+                label, item.name.strip() or f"Character {k}", item.start_frame, target_name, bone_map
+            )
+        )
+    sampler = settings.sampler
+    request = core_scene.SceneRequest(
+        people=people,
+        interaction_text=settings.interaction.strip(),
+        settings=core_scene.SamplerSettings(
+            steps=sampler.steps,
+            guidance_scale=sampler.guidance_scale,
+            control_strength=sampler.control_strength,
+        ),
+    )
+    return Plan(scene=scene.name, request=request, characters=characters)
+
+
+def _bone_map(label: str, armature, path: str = ""):
+    """The armature's bone map: from the character's JSON file if it names one, else detected."""
+    import bpy
+
+    try:
+        if not path:
+            return bone_maps.detect_bone_map(armature)
+        bone_map = bone_maps.load_bone_map(bpy.path.abspath(path))
+        bone_maps.validate(bone_map, armature)
+        return bone_map
+    except bone_maps.BoneMapError as exc:
+        raise InvalidInput(f"{label}: armature '{armature.name}' cannot be driven: {exc}") from exc
+
+
+# -- stage 2: generation ----------------------------------------------------------------------------
+
+
+def dependencies_message() -> str | None:
+    """Why generation cannot run in this Blender, or None when it can."""
+    from . import preferences
+
+    missing = preferences.missing_dependencies()
+    if not missing:
+        return None
+    names = ", ".join(missing)
+    return (
+        f"FreeMotion needs Python packages that are not installed ({names}): open Edit > Preferences > "
+        "Add-ons > FreeMotion and click Install Dependencies."
+    )
+
+
+def check_request(plan: Plan, checkpoint: str | Path | None = None) -> None:
+    """The checks that need core's generator module: dependencies, the request, the checkpoint files."""
+    message = dependencies_message()
+    if message is not None:
+        raise InvalidInput(message)
+    generate = load("generate")
+    generate.validate(plan.request)
+    weights = Path(checkpoint) if checkpoint else generate.default_checkpoint()
+    weights, config = load("model.checkpoint").paths(weights)
+    for path in (weights, config):
+        if not path.is_file():
+            where = "chosen in the add-on preferences" if checkpoint else "embedded in the add-on"
+            raise InvalidInput(
+                f"The model checkpoint {where} is missing: {path} does not exist. "
+                "Choose a checkpoint in Edit > Preferences > Add-ons > FreeMotion."
+            )
+
+
+def run(plan: Plan, checkpoint=None, threads: int = 0, progress=None, cancel=None) -> list:
+    """Generate every person of the plan (no bpy; safe on a worker thread)."""
+    if threads > 0:
+        import torch
+
+        torch.set_num_threads(threads)
+    generate = load("generate")
+    return generate.generate_scene(plan.request, checkpoint, progress=progress, cancel=cancel)
+
+
+# -- stage 3: keys ------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Written:
+    """What :func:`apply` wrote so far, removed again if a later character fails."""
+
+    objects: list = field(default_factory=list)
+    # (armature, new action, previous action, its slot, its fake-user flag before this run)
+    actions: list = field(default_factory=list)
+
+    def rollback(self, bpy_data) -> None:
+        for armature, action, previous, previous_slot, fake_user in reversed(self.actions):
+            animation = armature.animation_data
+            if animation is not None:
+                animation.action = previous
+                if previous is not None and previous_slot is not None:
+                    animation.action_slot = previous_slot
+            if previous is not None:
+                previous.use_fake_user = fake_user
+            if action.name in bpy_data.actions:
+                bpy_data.actions.remove(action)
+        for obj in reversed(self.objects):
+            data = obj.data
+            bpy_data.objects.remove(obj)
+            if data is not None and data.users == 0:
+                bpy_data.armatures.remove(data)
+
+
+def apply(context, plan: Plan, motions) -> str:
+    """Key every motion onto its character's armature, all or none; returns a one-line summary."""
+    import bpy
+
+    if len(motions) != len(plan.characters):
+        raise InvalidInput(f"Expected {len(plan.characters)} motions, got {len(motions)}.")
+    scene = bpy.data.scenes.get(plan.scene) or context.scene
+    scene_fps = scene.render.fps / scene.render.fps_base
+    # First what can fail without touching the file: the targets (still there?) and their solves.
+    targets, channels = [], []
+    for character, motion in zip(plan.characters, motions, strict=True):
+        armature = None
+        if character.target is not None:
+            armature = bpy.data.objects.get(character.target)
+            if armature is None or armature.type != "ARMATURE":
+                raise InvalidInput(
+                    f"{character.label}: the armature '{character.target}' was removed or renamed during "
+                    "generation; nothing was changed."
+                )
+        targets.append(armature)
+        channels.append(
+            retarget.solve(armature, motion, character.bone_map) if armature is not None else None
+        )
+    written = _Written()
+    keyed = []
+    try:
+        for k, (character, motion) in enumerate(zip(plan.characters, motions, strict=True)):
+            armature = targets[k]
+            if armature is None:
+                armature = rig.create_rig(character.name, motion.offsets)
+                written.objects.append(armature)
+                channels[k] = retarget.solve(armature, motion, bone_maps.detect_bone_map(armature))
+            animation = armature.animation_data
+            previous = animation.action if animation is not None else None
+            previous_slot = animation.action_slot if previous is not None else None
+            fake_user = previous.use_fake_user if previous is not None else False
+            action = keyframes.write_action(
+                armature, channels[k], character.name, character.start_frame, scene_fps, motion.fps
+            )
+            written.actions.append((armature, action, previous, previous_slot, fake_user))
+            keyed.append((k, character, armature, action))
+    except Exception:
+        written.rollback(bpy.data)
+        raise
+    # A character that had no armature now owns the rig made for it: the next run keys it again.
+    for k, character, armature, _action in keyed:
+        item = _character_item(scene, k, character)
+        if item is not None and item.target is None:
+            item.target = armature
+    names = ", ".join(f"{armature.name} ({action.name})" for _k, _c, armature, action in keyed)
+    return f"Keyed {len(keyed)} character{'s' if len(keyed) != 1 else ''}: {names}"
+
+
+def _character_item(scene, index: int, character: CharacterPlan):
+    """The list entry a plan's character came from, if the list was not reordered meanwhile."""
+    items = scene.freemotion.characters
+    if index < len(items) and (items[index].name.strip() or f"Character {index + 1}") == character.name:
+        return items[index]
+    return None

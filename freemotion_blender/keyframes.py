@@ -1,0 +1,253 @@
+"""Writing solved channels as a new action, resampled by time to the scene's frame rate.
+
+Every run makes a new action named "FreeMotion <name> <n>"; an action the armature had before is
+kept with a fake user, so the user can switch back. The F-curves are created in bulk through
+Blender 4.4+'s layered actions (slot -> layer -> keyframe strip -> channelbag), which is the API
+that remains in Blender 5 (``Action.fcurves`` is only a legacy proxy in 4.x), and each curve is
+filled with ``keyframe_points.add`` + ``foreach_set``, linear between keys.
+
+Resampling is by time: a motion of F frames at ``model_fps`` spans (F - 1) / model_fps seconds and
+gets a key on every scene frame inside that span (quaternions by slerp, locations linearly). Bones
+keep their own rotation mode: tracks are written as quaternions, axis-angle or Euler angles
+(continuous from frame to frame) to match, so the user's earlier actions still play.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable, Optional
+
+import bpy
+import numpy as np
+
+from .retarget import Channels, continuous_quaternions
+
+LINEAR = bpy.types.Keyframe.bl_rna.properties["interpolation"].enum_items["LINEAR"].value
+EULER_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
+
+
+# ---------------------------------------------------------------------------------------------
+# Resampling and rotation formats (numpy)
+
+
+def sample_times(frames: int, model_fps: float, scene_fps: float) -> np.ndarray:
+    """Model-frame positions (fractional) of the scene frames covering the motion's duration."""
+    if frames < 1:
+        raise ValueError("a motion needs at least one frame")
+    if scene_fps <= 0 or model_fps <= 0:
+        raise ValueError(f"frame rates must be positive (scene {scene_fps}, motion {model_fps})")
+    count = int(math.floor((frames - 1) * scene_fps / model_fps + 1e-6)) + 1
+    return np.minimum(np.arange(count) * (model_fps / scene_fps), frames - 1)
+
+
+def resample_linear(values: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """[F, ...] samples at fractional frame positions ``times`` (linear)."""
+    values = np.asarray(values, dtype=np.float64)
+    i0 = np.clip(np.floor(times).astype(np.int64), 0, values.shape[0] - 1)
+    i1 = np.minimum(i0 + 1, values.shape[0] - 1)
+    w = (times - i0).reshape((-1,) + (1,) * (values.ndim - 1))
+    return values[i0] * (1 - w) + values[i1] * w
+
+
+def resample_quaternions(q: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """[F, 4] quaternions at fractional frame positions (slerp on the continuous track)."""
+    q = continuous_quaternions(q)
+    i0 = np.clip(np.floor(times).astype(np.int64), 0, q.shape[0] - 1)
+    i1 = np.minimum(i0 + 1, q.shape[0] - 1)
+    w = (times - i0)[:, None]
+    a, b = q[i0], q[i1]
+    cos = np.clip((a * b).sum(-1, keepdims=True), -1.0, 1.0)
+    theta = np.arccos(cos)
+    sin = np.sin(theta)
+    small = sin < 1e-6
+    safe = np.where(small, 1.0, sin)
+    wa = np.where(small, 1 - w, np.sin((1 - w) * theta) / safe)
+    wb = np.where(small, w, np.sin(w * theta) / safe)
+    out = wa * a + wb * b
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+
+def quaternion_to_matrix(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = np.moveaxis(np.asarray(q, dtype=np.float64), -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
+
+
+def quaternion_to_euler(q: np.ndarray, order: str) -> np.ndarray:
+    """[F, 4] quaternions -> [F, 3] Blender Euler angles (x, y, z) for ``order`` (``"XYZ"`` applies
+    X first), continuous along the track: 2 pi wraps and the equivalent (a + pi, pi - b, c + pi)
+    solution are chosen to stay nearest the previous frame."""
+    R = quaternion_to_matrix(q)
+    i, j, k = ("XYZ".index(a) for a in order)
+    sign = 1.0 if (i, j, k) in ((0, 1, 2), (1, 2, 0), (2, 0, 1)) else -1.0
+    # R = R_k(c) R_j(b) R_i(a)
+    b = np.arcsin(np.clip(-sign * R[:, k, i], -1.0, 1.0))
+    a = np.arctan2(sign * R[:, k, j], R[:, k, k])
+    c = np.arctan2(sign * R[:, j, i], R[:, i, i])
+    first = np.stack([a, b, c], -1)
+    second = np.stack([a + np.pi, np.pi - b, c + np.pi], -1)
+    out = np.empty_like(first)
+    previous = np.zeros(3)
+    two_pi = 2 * np.pi
+    for t in range(first.shape[0]):
+        best = None
+        for cand in (first[t], second[t]):
+            cand = cand + two_pi * np.round((previous - cand) / two_pi)
+            dist = float(np.abs(cand - previous).sum())
+            if best is None or dist < best[0]:
+                best = (dist, cand)
+        out[t] = previous = best[1]
+    # Back from (a about i, b about j, c about k) to Blender's (x, y, z) slots.
+    euler = np.empty_like(out)
+    euler[:, i], euler[:, j], euler[:, k] = out[:, 0], out[:, 1], out[:, 2]
+    return euler
+
+
+def quaternion_to_axis_angle(q: np.ndarray) -> np.ndarray:
+    """[F, 4] -> [F, 4] Blender axis-angle (angle, x, y, z), angle in [0, 2 pi)."""
+    q = continuous_quaternions(q)
+    w = np.clip(q[:, 0], -1.0, 1.0)
+    angle = 2 * np.arccos(w)
+    s = np.sqrt(np.maximum(1 - w * w, 0.0))
+    axis = np.where(s[:, None] > 1e-8, q[:, 1:] / np.maximum(s, 1e-12)[:, None], [0.0, 1.0, 0.0])
+    return np.concatenate([angle[:, None], axis], -1)
+
+
+def rotation_channel(q: np.ndarray, rotation_mode: str) -> tuple[str, np.ndarray]:
+    """(pose-bone property, [F, n] values) for a quaternion track in a bone's rotation mode."""
+    if rotation_mode == "QUATERNION":
+        return "rotation_quaternion", continuous_quaternions(q)
+    if rotation_mode == "AXIS_ANGLE":
+        return "rotation_axis_angle", quaternion_to_axis_angle(q)
+    if rotation_mode in EULER_ORDERS:
+        return "rotation_euler", quaternion_to_euler(q, rotation_mode)
+    raise ValueError(f"unknown rotation mode {rotation_mode!r}")
+
+
+REST_VALUES = {
+    "rotation_quaternion": (1.0, 0.0, 0.0, 0.0),
+    "rotation_axis_angle": (0.0, 0.0, 1.0, 0.0),
+    "rotation_euler": (0.0, 0.0, 0.0),
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# Actions
+
+
+def unique_action_name(name: str) -> str:
+    """ "FreeMotion <name> <n>" with the smallest n >= 1 not used by an action yet."""
+    base = f"FreeMotion {name}".strip()
+    n = 1
+    while f"{base} {n}" in bpy.data.actions:
+        n += 1
+    return f"{base} {n}"
+
+
+def _path(bone: str, prop: str) -> str:
+    return f'pose.bones["{bpy.utils.escape_identifier(bone)}"].{prop}'
+
+
+class _Writer:
+    """Creates grouped F-curves in one channelbag and fills each in one call."""
+
+    def __init__(self, channelbag):
+        self.channelbag = channelbag
+        self.groups: dict[str, object] = {}
+        self.keys = 0
+
+    def curve(self, data_path: str, index: int, group: str, frames: np.ndarray, values: np.ndarray) -> None:
+        if group not in self.groups:
+            self.groups[group] = self.channelbag.groups.new(group)
+        fcurve = self.channelbag.fcurves.new(data_path, index=index)
+        fcurve.group = self.groups[group]
+        n = len(frames)
+        points = fcurve.keyframe_points
+        points.add(n)
+        co = np.empty((n, 2), dtype=np.float32)
+        co[:, 0] = frames
+        co[:, 1] = values
+        points.foreach_set("co", co.ravel())
+        points.foreach_set("interpolation", np.full(n, LINEAR, dtype=np.int32))
+        fcurve.update()
+        self.keys += n
+
+
+def write_action(
+    armature,
+    channels: Channels,
+    action_name: str,
+    frame_start: int,
+    scene_fps: float,
+    model_fps: float = 30,
+    progress: Optional[Callable[[int, int], None]] = None,
+):
+    """Key ``channels`` onto ``armature`` as a new action, assigned to it; returns the action.
+
+    Keys start at ``frame_start`` and cover the motion's duration at ``scene_fps``. The previous
+    action (if any) gets a fake user. ``progress(done, total)`` is called per bone. On any error
+    the new action is removed and the previous one re-assigned: no half-written action remains.
+    """
+    times = sample_times(channels.frames, model_fps, scene_fps)
+    frames = frame_start + np.arange(len(times), dtype=np.float64)
+    pose_bones = armature.pose.bones
+    missing = [
+        b for b in [*channels.rotations, channels.root_bone, *channels.rest_bones] if b not in pose_bones
+    ]
+    if missing:
+        raise ValueError(f"'{armature.name}' has no bones named {', '.join(missing)}")
+
+    animation = armature.animation_data or armature.animation_data_create()
+    previous, previous_slot = animation.action, animation.action_slot
+    if previous is not None:
+        previous.use_fake_user = True
+    action = bpy.data.actions.new(unique_action_name(action_name))
+    try:
+        slot = action.slots.new(id_type="OBJECT", name=armature.name)
+        strip = action.layers.new("FreeMotion").strips.new(type="KEYFRAME")
+        writer = _Writer(strip.channelbag(slot, ensure=True))
+        total = len(channels.rotations) + 1
+        for done, (bone, track) in enumerate(channels.rotations.items(), 1):
+            prop, values = rotation_channel(
+                resample_quaternions(track, times), pose_bones[bone].rotation_mode
+            )
+            for index in range(values.shape[1]):
+                writer.curve(_path(bone, prop), index, bone, frames, values[:, index])
+            if progress is not None:
+                progress(done, total)
+        location = resample_linear(channels.root_location, times)
+        for index in range(3):
+            writer.curve(
+                _path(channels.root_bone, "location"), index, channels.root_bone, frames, location[:, index]
+            )
+        one = frames[:1]
+        for bone in channels.rest_bones:
+            pose_bone = pose_bones[bone]
+            prop, _ = rotation_channel(np.array([[1.0, 0.0, 0.0, 0.0]]), pose_bone.rotation_mode)
+            for index, value in enumerate(REST_VALUES[prop]):
+                writer.curve(_path(bone, prop), index, bone, one, np.array([value]))
+            for index in range(3):
+                writer.curve(_path(bone, "location"), index, bone, one, np.zeros(1))
+        for (bone, name), value in channels.properties.items():
+            if bone in pose_bones and name in pose_bones[bone]:
+                pose_bones[bone][name] = value
+                path = f'pose.bones["{bpy.utils.escape_identifier(bone)}"]["{bpy.utils.escape_identifier(name)}"]'
+                writer.curve(path, 0, bone, one, np.array([value]))
+        animation.action = action
+        animation.action_slot = slot
+        if progress is not None:
+            progress(total, total)
+    except Exception:
+        animation.action = previous
+        if previous is not None and previous_slot is not None:
+            animation.action_slot = previous_slot
+        bpy.data.actions.remove(action)
+        raise
+    action["freemotion_keys"] = writer.keys
+    return action

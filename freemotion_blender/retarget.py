@@ -1,0 +1,420 @@
+"""Retargeting: a generated person's joints onto any rig's bones, as pose-bone rotation tracks.
+
+The solver works on plain arrays read once from the armature's rest data (:func:`read_rest`), so
+everything after that is numpy. Its method, per mapped bone, in Blender world space:
+
+1. A static rest alignment ``Q`` takes the rig's rest bone onto the canonical T-pose bone (the
+   shortest arc from the rig's rest direction, carried by its parent's alignment; for the pelvis
+   and the chest a two-vector frame: up the spine and across the hips or the collars). This is
+   computed once, so a rig whose rest pose is far from a T-pose never flips from frame to frame.
+2. The generated local rotations give the model's delta ``Dm`` from its T-pose; ``Dm Q`` is the
+   bone's first guess, carrying the generated twist.
+3. A swing ``S`` per frame makes the bone's direction match the generated parent->child direction
+   exactly (the pelvis and chest take their whole frame from the generated joints); the correction
+   is carried down to the bone's children, so a local rotation stays as close to the generated
+   one as the directions allow. Canonical joints a map leaves out are composed through: a bone
+   points at its nearest mapped descendant.
+
+For the add-on's own rig (built from the motion's offsets) ``Q`` and ``S`` are the identity and the
+local rotations are the generated ones exactly, so FK reproduces the generated joints.
+
+The pelvis bone also gets a location track: the generated mid-hip point, scaled about the first
+frame's ground point by the ratio of the rig's leg length to the motion's, plus the rig's own
+offset from its mid-hips to its root bone carried by the pelvis rotation (heading included).
+
+Foot planting: over every span where the contacts say an ankle is down, the ankle is held at the
+span's mean ground position (blended in and out over a few frames) and the leg is re-solved with a
+two-bone IK in its own bend plane, before the directions are matched.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import bone_maps
+from ._core import load, skeleton
+from .rig import LEAF_DIRECTIONS, TAIL_JOINT
+
+rotations = load("rotations")
+
+NUM_JOINTS = skeleton.NUM_JOINTS
+PARENTS = skeleton.PARENTS
+JOINT_NAMES = skeleton.JOINT_NAMES
+J = skeleton.JOINT_INDEX
+M2B = skeleton.MODEL_TO_BLENDER
+LEGS = (
+    (J["left_hip"], J["left_knee"], J["left_ankle"], J["left_foot"]),
+    (J["right_hip"], J["right_knee"], J["right_ankle"], J["right_foot"]),
+)
+ANKLE_CONTACT_CHANNELS = (
+    0,
+    2,
+)  # core.skeleton.FOOT_JOINTS order: left ankle, left toe, right ankle, right toe
+PLANT_BLEND_FRAMES = 4
+CONTACT_THRESHOLD = 0.5
+
+
+@dataclass
+class RestPose:
+    """An armature's rest data as arrays: armature-space heads/tails [B, 3], rest rotations
+    [B, 3, 3] (bone.matrix_local), Blender parents (-1: none), the object's world matrix [4, 4]."""
+
+    names: list[str]
+    parents: np.ndarray
+    heads: np.ndarray
+    tails: np.ndarray
+    matrices: np.ndarray
+    world: np.ndarray
+    constrained: np.ndarray  # [B] bool: the pose bone has constraints
+
+    def index(self, name: str) -> int:
+        return self.names.index(name)
+
+
+@dataclass
+class Channels:
+    """What :func:`solve` gives the keyframe writer, at the motion's frame rate.
+
+    ``rotations``: bone -> [F, 4] quaternions (w, x, y, z) in pose-bone local space (relative to
+    the bone's rest in its parent's space, i.e. ``pose_bone.rotation_quaternion``);
+    ``root_location``: [F, 3] ``pose_bone.location`` of ``root_bone``; ``rest_bones``: unmapped,
+    unconstrained bones between the mapped ones, which the solve assumes at rest (keyed so);
+    ``properties``: (bone, custom property) -> constant value, from the bone map.
+    """
+
+    rotations: dict[str, np.ndarray]
+    root_bone: str
+    root_location: np.ndarray
+    rest_bones: tuple[str, ...] = ()
+    properties: dict[tuple[str, str], float] = field(default_factory=dict)
+    fps: float = 30.0
+    scale: float = 1.0
+
+    @property
+    def frames(self) -> int:
+        return int(self.root_location.shape[0])
+
+
+def read_rest(armature) -> RestPose:
+    """The rest arrays of an armature object (bpy.types.Object of type ARMATURE)."""
+    if getattr(armature, "type", None) != "ARMATURE":
+        raise bone_maps.BoneMapError(f"'{getattr(armature, 'name', armature)}' is not an armature")
+    bones = armature.data.bones
+    names = [b.name for b in bones]
+    index = {n: i for i, n in enumerate(names)}
+    n = len(bones)
+    heads = np.empty(n * 3)
+    tails = np.empty(n * 3)
+    matrices = np.empty(n * 16)
+    bones.foreach_get("head_local", heads)
+    bones.foreach_get("tail_local", tails)
+    bones.foreach_get("matrix_local", matrices)
+    # foreach_get flattens matrices column by column.
+    matrices = matrices.reshape(n, 4, 4).transpose(0, 2, 1)[:, :3, :3]
+    parents = np.array([index[b.parent.name] if b.parent else -1 for b in bones], dtype=np.int64)
+    constrained = np.array([len(armature.pose.bones[name].constraints) > 0 for name in names], dtype=bool)
+    world = np.array(armature.matrix_world, dtype=np.float64)
+    return RestPose(names, parents, heads.reshape(n, 3), tails.reshape(n, 3), matrices, world, constrained)
+
+
+def solve(
+    armature, motion, bone_map: bone_maps.BoneMap, *, plant_feet: bool = True, scale: float | None = None
+) -> Channels:
+    """Pose tracks that make ``armature`` (a bpy armature object) perform ``motion``
+    (core.scene.PersonMotion) through ``bone_map``. ``scale`` overrides the leg-length ratio."""
+    bone_maps.validate(bone_map, armature)
+    return solve_rest(read_rest(armature), motion, bone_map, plant_feet=plant_feet, scale=scale)
+
+
+# ---------------------------------------------------------------------------------------------
+# The solve on arrays
+
+
+def _polar_rotation(m: np.ndarray) -> tuple[np.ndarray, float]:
+    """Rotation part and mean scale of a 3x3 matrix (polar decomposition)."""
+    u, s, vt = np.linalg.svd(m)
+    r = u @ vt
+    if np.linalg.det(r) < 0:
+        u[:, -1] *= -1
+        r = u @ vt
+    return r, float(np.mean(s))
+
+
+def _next_mapped(j: int, mapped: dict[int, int]) -> list[int]:
+    """The nearest mapped joints below j on every branch of the canonical tree."""
+    out = []
+    for c in skeleton.CHILDREN[j]:
+        out.extend([c] if c in mapped else _next_mapped(c, mapped))
+    return out
+
+
+def _mapped_parent(j: int, mapped: dict[int, int]) -> int:
+    p = PARENTS[j]
+    while p >= 0 and p not in mapped:
+        p = PARENTS[p]
+    return p
+
+
+def _side(j: int) -> str:
+    name = JOINT_NAMES[j]
+    return "left" if name.startswith("left_") else "right" if name.startswith("right_") else "center"
+
+
+def _branch(children: list[int]) -> tuple[int, int, int] | None:
+    """(primary, left, right) for a joint whose mapped children include a centre bone and a
+    left/right pair; None for a chain joint."""
+    centre = [c for c in children if _side(c) == "center"]
+    left = [c for c in children if _side(c) == "left"]
+    right = [c for c in children if _side(c) == "right"]
+    if centre and left and right:
+        return centre[0], left[0], right[0]
+    return None
+
+
+def _matrix_to_quaternion(m: np.ndarray) -> np.ndarray:
+    """Rotation matrices [..., 3, 3] -> unit quaternions [..., 4] (w, x, y, z), w >= 0."""
+    m = np.asarray(m, dtype=np.float64)
+    trace = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]
+    candidates = np.stack(
+        [
+            np.stack(
+                [
+                    1 + trace,
+                    m[..., 2, 1] - m[..., 1, 2],
+                    m[..., 0, 2] - m[..., 2, 0],
+                    m[..., 1, 0] - m[..., 0, 1],
+                ],
+                -1,
+            ),
+            np.stack(
+                [
+                    m[..., 2, 1] - m[..., 1, 2],
+                    1 + 2 * m[..., 0, 0] - trace,
+                    m[..., 0, 1] + m[..., 1, 0],
+                    m[..., 0, 2] + m[..., 2, 0],
+                ],
+                -1,
+            ),
+            np.stack(
+                [
+                    m[..., 0, 2] - m[..., 2, 0],
+                    m[..., 0, 1] + m[..., 1, 0],
+                    1 + 2 * m[..., 1, 1] - trace,
+                    m[..., 1, 2] + m[..., 2, 1],
+                ],
+                -1,
+            ),
+            np.stack(
+                [
+                    m[..., 1, 0] - m[..., 0, 1],
+                    m[..., 0, 2] + m[..., 2, 0],
+                    m[..., 1, 2] + m[..., 2, 1],
+                    1 + 2 * m[..., 2, 2] - trace,
+                ],
+                -1,
+            ),
+        ],
+        axis=-2,
+    )
+    # Each row is 4·q·q_k for one k; the row with the largest diagonal term is best conditioned.
+    diag = np.stack(
+        [1 + trace, 1 + 2 * m[..., 0, 0] - trace, 1 + 2 * m[..., 1, 1] - trace, 1 + 2 * m[..., 2, 2] - trace],
+        -1,
+    )
+    best = np.argmax(diag, axis=-1)
+    q = np.take_along_axis(candidates, best[..., None, None], axis=-2)[..., 0, :]
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return q * np.where(q[..., :1] < 0, -1.0, 1.0)
+
+
+def continuous_quaternions(q: np.ndarray) -> np.ndarray:
+    """Flip signs along the first axis so that consecutive quaternions are in the same hemisphere."""
+    q = np.array(q, dtype=np.float64, copy=True)
+    if q.shape[0] > 1:
+        flips = np.where((q[1:] * q[:-1]).sum(-1) < 0, -1.0, 1.0)
+        q[1:] *= np.cumprod(flips, axis=0)[..., None]
+    return q
+
+
+def plant_positions(
+    positions: np.ndarray, contacts: np.ndarray, blend: int = PLANT_BLEND_FRAMES
+) -> np.ndarray:
+    """Joint positions [F, 22, 3] (model space) with each ankle held still over its contact spans
+    and the leg re-solved by two-bone IK (hip fixed, bone lengths and bend plane kept)."""
+    P = np.array(positions, dtype=np.float64, copy=True)
+    F = P.shape[0]
+    contacts = np.asarray(contacts, dtype=np.float64)
+    across = P[:, J["right_hip"]] - P[:, J["left_hip"]]
+    forward = rotations.normalize(np.cross(np.array([0.0, 1.0, 0.0]), across))
+    for (hip, knee, ankle, toe), channel in zip(LEGS, ANKLE_CONTACT_CHANNELS, strict=True):
+        down = contacts[:F, channel] > CONTACT_THRESHOLD
+        weight = np.zeros(F)
+        target = P[:, ankle, [0, 2]].copy()
+        t = 0
+        while t < F:
+            if not down[t]:
+                t += 1
+                continue
+            end = t
+            while end + 1 < F and down[end + 1]:
+                end += 1
+            anchor = P[t : end + 1, ankle][:, [0, 2]].mean(axis=0)
+            for u in range(max(0, t - blend), min(F, end + blend + 1)):
+                distance = max(t - u, u - end, 0)
+                w = 1.0 if distance == 0 else 0.5 - 0.5 * np.cos(np.pi * (1 - distance / (blend + 1)))
+                if w > weight[u]:
+                    weight[u], target[u] = w, anchor
+            t = end + 1
+        frames = np.nonzero(weight > 0)[0]
+        if frames.size == 0:
+            continue
+        H, K, A = P[frames, hip], P[frames, knee], P[frames, ankle]
+        goal = A.copy()
+        goal[:, [0, 2]] += weight[frames, None] * (target[frames] - A[:, [0, 2]])
+        l1 = np.linalg.norm(K - H, axis=-1)
+        l2 = np.linalg.norm(A - K, axis=-1)
+        reach = goal - H
+        d = np.linalg.norm(reach, axis=-1)
+        d_clamped = np.clip(d, np.abs(l1 - l2) + 1e-6, (l1 + l2) * (1 - 1e-6))
+        u_dir = reach / np.maximum(d, 1e-9)[:, None]
+        goal = H + u_dir * d_clamped[:, None]
+        pole = (K - H) - ((K - H) * u_dir).sum(-1, keepdims=True) * u_dir
+        fallback = forward[frames] - (forward[frames] * u_dir).sum(-1, keepdims=True) * u_dir
+        straight = np.linalg.norm(pole, axis=-1) < 1e-4
+        pole = rotations.normalize(np.where(straight[:, None], fallback, pole))
+        cos_a = np.clip((l1**2 + d_clamped**2 - l2**2) / (2 * l1 * d_clamped), -1.0, 1.0)
+        sin_a = np.sqrt(1 - cos_a**2)
+        P[frames, knee] = H + l1[:, None] * (cos_a[:, None] * u_dir + sin_a[:, None] * pole)
+        shift = goal - A
+        P[frames, ankle] = goal
+        P[frames, toe] += shift
+    return P
+
+
+def solve_rest(
+    rest: RestPose,
+    motion,
+    bone_map: bone_maps.BoneMap,
+    *,
+    plant_feet: bool = True,
+    scale: float | None = None,
+) -> Channels:
+    """:func:`solve` on arrays already read by :func:`read_rest`."""
+    positions = np.asarray(motion.positions, dtype=np.float64)
+    model_rot = np.asarray(motion.rotations, dtype=np.float64)
+    offsets = np.asarray(motion.offsets, dtype=np.float64)
+    F = positions.shape[0]
+    mapped = {J[j]: rest.index(b) for j, b in bone_map.bones.items()}
+
+    world_rot, _ = _polar_rotation(rest.world[:3, :3])
+    heads_w = rest.heads @ rest.world[:3, :3].T + rest.world[:3, 3]
+    tails_w = rest.tails @ rest.world[:3, :3].T + rest.world[:3, 3]
+
+    def head(j: int) -> np.ndarray:
+        return heads_w[mapped[j]]
+
+    # Scale: the rig's leg length over the motion's, about the first frame's ground point.
+    if scale is None:
+        rig_leg = np.mean(
+            [np.linalg.norm(head(k) - head(h)) + np.linalg.norm(head(a) - head(k)) for h, k, a, _ in LEGS]
+        )
+        motion_leg = np.mean([np.linalg.norm(offsets[k]) + np.linalg.norm(offsets[a]) for _, k, a, _ in LEGS])
+        scale = float(rig_leg / motion_leg)
+    ground0 = positions[0, 0] * np.array([1.0, 0.0, 1.0])
+    targets = (positions - ground0) * scale + ground0
+    if plant_feet and getattr(motion, "contacts", None) is not None:
+        targets = plant_positions(targets, motion.contacts)
+    targets_b = skeleton.model_to_blender(targets)  # [F, 22, 3] Blender world
+    canon_b = skeleton.model_to_blender(skeleton.rest_positions(offsets))
+
+    # The model's world deltas from its T-pose, in Blender axes: M2B W M2B^T.
+    W = np.empty_like(model_rot)
+    W[:, 0] = model_rot[:, 0]
+    for j in range(1, NUM_JOINTS):
+        W[:, j] = W[:, PARENTS[j]] @ model_rot[:, j]
+    Dm = M2B @ W @ M2B.T
+
+    eye = np.broadcast_to(np.eye(3), (F, 3, 3))
+    Q: dict[int, np.ndarray] = {}
+    D: dict[int, np.ndarray] = {}
+    E: dict[int, np.ndarray] = {}  # D (Dm Q)^T: the correction carried to the children
+    for j in range(NUM_JOINTS):
+        if j not in mapped:
+            continue
+        parent = _mapped_parent(j, mapped)
+        Q_parent = Q[parent] if parent >= 0 else np.eye(3)
+        E_parent = E[parent] if parent >= 0 else eye
+        children = _next_mapped(j, mapped)
+        branch = _branch(children)
+        if branch is not None:
+            primary, left, right = branch
+            rest_frame = rotations.frame_from_vectors(head(primary) - head(j), head(left) - head(right))
+            canon_frame = rotations.frame_from_vectors(
+                canon_b[primary] - canon_b[j], canon_b[left] - canon_b[right]
+            )
+            Q[j] = canon_frame @ rest_frame.T
+            target_frame = rotations.frame_from_vectors(
+                targets_b[:, primary] - targets_b[:, j], targets_b[:, left] - targets_b[:, right]
+            )
+            D[j] = target_frame @ rest_frame.T
+        else:
+            if children:
+                # Chain bone: point at the nearest mapped joint below.
+                child = children[0]
+                rest_dir = head(child) - head(j)
+                canon_dir = canon_b[child] - canon_b[j]
+            else:
+                # Leaf: the bone's own axis, against the canonical bone (or leaf direction).
+                rest_dir = tails_w[mapped[j]] - heads_w[mapped[j]]
+                if j in TAIL_JOINT:
+                    canon_dir = canon_b[TAIL_JOINT[j]] - canon_b[j]
+                else:
+                    canon_dir = M2B @ np.asarray(LEAF_DIRECTIONS[j])
+            Q[j] = rotations.shortest_arc(Q_parent @ rest_dir, canon_dir) @ Q_parent
+            guess = E_parent @ Dm[:, j] @ Q[j]
+            if children:
+                swing = rotations.shortest_arc(guess @ rest_dir, targets_b[:, child] - targets_b[:, j])
+                D[j] = swing @ guess
+            else:
+                D[j] = guess
+        E[j] = D[j] @ np.swapaxes(Dm[:, j] @ Q[j], -1, -2)
+
+    # Pose-bone local rotations: L = B^T Dp^T D B in armature space (D_arm = R^T D_world R).
+    out: dict[str, np.ndarray] = {}
+    for j, b in mapped.items():
+        parent = _mapped_parent(j, mapped)
+        D_arm = world_rot.T @ D[j] @ world_rot
+        Dp_arm = world_rot.T @ D[parent] @ world_rot if parent >= 0 else eye
+        B = rest.matrices[b]
+        local = B.T @ np.swapaxes(Dp_arm, -1, -2) @ D_arm @ B
+        out[rest.names[b]] = continuous_quaternions(_matrix_to_quaternion(local))
+
+    # Root location: the mid-hips target plus the rig's rest offset mid-hips -> root head.
+    pelvis, lhip, rhip = J["pelvis"], J["left_hip"], J["right_hip"]
+    root = mapped[pelvis]
+    mid_target = 0.5 * (targets_b[:, lhip] + targets_b[:, rhip])
+    mid_rest = 0.5 * (head(lhip) + head(rhip))
+    root_world = mid_target + D[pelvis] @ (heads_w[root] - mid_rest)
+    world_inv = np.linalg.inv(rest.world)
+    root_arm = root_world @ world_inv[:3, :3].T + world_inv[:3, 3]
+    location = (root_arm - rest.heads[root]) @ rest.matrices[root]  # B^T (x - head) per row
+
+    mapped_bones = set(mapped.values())
+    between = set()
+    for b in mapped_bones:
+        p = rest.parents[b]
+        while p >= 0:
+            if p not in mapped_bones and not rest.constrained[p]:
+                between.add(p)
+            p = rest.parents[p]
+    return Channels(
+        rotations=out,
+        root_bone=rest.names[root],
+        root_location=location,
+        rest_bones=tuple(rest.names[b] for b in sorted(between)),
+        properties=dict(bone_map.properties),
+        fps=float(getattr(motion, "fps", 30)),
+        scale=scale,
+    )

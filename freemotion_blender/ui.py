@@ -1,0 +1,245 @@
+"""The FreeMotion tab of the 3D viewport sidebar: the character list, its fields, Generate/Cancel.
+
+The list-editing operators live here too: they only reorder scene properties and know nothing
+of generation.
+"""
+
+from __future__ import annotations
+
+import bpy
+from bpy.props import EnumProperty
+
+from . import preferences
+from .operators import FREEMOTION_OT_cancel, FREEMOTION_OT_generate
+
+
+def _settings(context):
+    return context.scene.freemotion
+
+
+def _unique_name(characters, base: str, skip=None) -> str:
+    """``base``, or ``base.001``, ``base.002`` … as Blender names copies, unique in the list."""
+    names = {c.name for c in characters if c != skip}
+    name, k = base, 0
+    while name in names:
+        k += 1
+        name = f"{base}.{k:03d}"
+    return name
+
+
+class FREEMOTION_OT_character_add(bpy.types.Operator):
+    """Add a character; characters are generated in list order, each reacting to those above it"""
+
+    bl_idname = "freemotion.character_add"
+    bl_label = "Add Character"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        settings = _settings(context)
+        if not settings.characters:
+            preferences.copy_sampler_defaults(settings.sampler, context)
+        item = settings.characters.add()
+        item.name = _unique_name(settings.characters, f"Character {len(settings.characters)}", skip=item)
+        item.seed = len(settings.characters) - 1  # a different take for each new character
+        settings.active_index = len(settings.characters) - 1
+        return {"FINISHED"}
+
+
+class FREEMOTION_OT_character_remove(bpy.types.Operator):
+    """Remove the active character from the list (its armature and actions stay)"""
+
+    bl_idname = "freemotion.character_remove"
+    bl_label = "Remove Character"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        return len(_settings(context).characters) > 0
+
+    def execute(self, context):
+        settings = _settings(context)
+        index = min(settings.active_index, len(settings.characters) - 1)
+        settings.characters.remove(index)
+        settings.active_index = max(0, min(index, len(settings.characters) - 1))
+        return {"FINISHED"}
+
+
+class FREEMOTION_OT_character_move(bpy.types.Operator):
+    """Move the active character up or down: later characters react to earlier ones"""
+
+    bl_idname = "freemotion.character_move"
+    bl_label = "Move Character"
+    bl_options = {"REGISTER", "UNDO"}
+
+    direction: EnumProperty(
+        name="Direction",
+        description="Where to move the active character",
+        items=(("UP", "Up", "Generate it earlier"), ("DOWN", "Down", "Generate it later")),
+        default="UP",
+    )
+
+    @classmethod
+    def poll(cls, context):
+        return len(_settings(context).characters) > 1
+
+    def execute(self, context):
+        settings = _settings(context)
+        index = settings.active_index
+        other = index - 1 if self.direction == "UP" else index + 1
+        if not (0 <= index < len(settings.characters) and 0 <= other < len(settings.characters)):
+            return {"CANCELLED"}
+        settings.characters.move(index, other)
+        settings.active_index = other
+        return {"FINISHED"}
+
+
+class FREEMOTION_OT_character_duplicate(bpy.types.Operator):
+    """Duplicate the active character with all its settings, except the armature: the copy gets its own rig"""
+
+    bl_idname = "freemotion.character_duplicate"
+    bl_label = "Duplicate Character"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        settings = _settings(context)
+        return 0 <= settings.active_index < len(settings.characters)
+
+    def execute(self, context):
+        settings = _settings(context)
+        source = settings.characters[settings.active_index]
+        values = {
+            name: getattr(source, name)
+            for name in ("prompt", "start_frame", "seconds", "bone_map_file", "path", "placement", "seed")
+        }
+        item = settings.characters.add()
+        item.name = _unique_name(settings.characters, source.name, skip=item)
+        for name, value in values.items():
+            setattr(item, name, value)
+        new_index = len(settings.characters) - 1
+        settings.characters.move(new_index, settings.active_index + 1)
+        settings.active_index += 1
+        return {"FINISHED"}
+
+
+class FREEMOTION_OT_sampler_defaults(bpy.types.Operator):
+    """Reset the sampler settings to the defaults from the add-on preferences"""
+
+    bl_idname = "freemotion.sampler_defaults"
+    bl_label = "Reset Sampler Settings"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        preferences.copy_sampler_defaults(_settings(context).sampler, context)
+        return {"FINISHED"}
+
+
+class FREEMOTION_UL_characters(bpy.types.UIList):
+    """One row per character: its name and prompt."""
+
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index):
+        row = layout.row(align=True)
+        row.prop(
+            item,
+            "name",
+            text="",
+            emboss=False,
+            icon="ARMATURE_DATA" if item.target else "OUTLINER_OB_ARMATURE",
+        )
+        sub = row.row()
+        sub.alert = not item.prompt.strip()
+        sub.label(text=item.prompt.strip() or "(no prompt)")
+
+
+class FREEMOTION_PT_main(bpy.types.Panel):
+    bl_label = "FreeMotion"
+    bl_idname = "FREEMOTION_PT_main"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "FreeMotion"
+
+    def draw(self, context):
+        layout = self.layout
+        settings = _settings(context)
+        status = context.window_manager.freemotion_status
+
+        row = layout.row()
+        row.template_list(
+            "FREEMOTION_UL_characters", "", settings, "characters", settings, "active_index", rows=3
+        )
+        col = row.column(align=True)
+        col.operator(FREEMOTION_OT_character_add.bl_idname, icon="ADD", text="")
+        col.operator(FREEMOTION_OT_character_remove.bl_idname, icon="REMOVE", text="")
+        col.separator()
+        col.operator(FREEMOTION_OT_character_duplicate.bl_idname, icon="DUPLICATE", text="")
+        col.separator()
+        col.operator(FREEMOTION_OT_character_move.bl_idname, icon="TRIA_UP", text="").direction = "UP"
+        col.operator(FREEMOTION_OT_character_move.bl_idname, icon="TRIA_DOWN", text="").direction = "DOWN"
+
+        if 0 <= settings.active_index < len(settings.characters):
+            item = settings.characters[settings.active_index]
+            box = layout.box()
+            box.use_property_split = True
+            box.use_property_decorate = False
+            box.prop(item, "prompt", text="Prompt")
+            col = box.column(align=True)
+            col.prop(item, "start_frame")
+            col.prop(item, "seconds")
+            box.prop(item, "target")
+            if item.target is None:
+                box.label(text="A new rig will be created", icon="INFO")
+            else:
+                box.prop(item, "bone_map_file")
+            box.prop(item, "path")
+            box.prop(item, "placement")
+            box.prop(item, "seed")
+
+        layout.prop(settings, "interaction", text="Interaction")
+
+        col = layout.column()
+        row = col.row(align=True)
+        row.scale_y = 1.4
+        if status.running:
+            row.operator(FREEMOTION_OT_cancel.bl_idname, icon="CANCEL")
+        else:
+            row.operator(FREEMOTION_OT_generate.bl_idname, icon="PLAY")
+        if status.running and status.person_count:
+            text = f"Character {status.person}/{status.person_count}, step {status.step}/{status.step_count}"
+            col.progress(factor=status.fraction(), type="BAR", text=text)
+        if status.message:
+            row = col.row()
+            row.alert = status.is_error
+            row.label(text=status.message, icon="ERROR" if status.is_error else "INFO")
+
+
+class FREEMOTION_PT_sampler(bpy.types.Panel):
+    bl_label = "Sampler"
+    bl_idname = "FREEMOTION_PT_sampler"
+    bl_parent_id = "FREEMOTION_PT_main"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "FreeMotion"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        sampler = _settings(context).sampler
+        col = layout.column()
+        col.prop(sampler, "steps")
+        col.prop(sampler, "guidance_scale")
+        col.prop(sampler, "control_strength")
+        layout.operator(FREEMOTION_OT_sampler_defaults.bl_idname, icon="LOOP_BACK")
+
+
+classes = (
+    FREEMOTION_OT_character_add,
+    FREEMOTION_OT_character_remove,
+    FREEMOTION_OT_character_move,
+    FREEMOTION_OT_character_duplicate,
+    FREEMOTION_OT_sampler_defaults,
+    FREEMOTION_UL_characters,
+    FREEMOTION_PT_main,
+    FREEMOTION_PT_sampler,
+)

@@ -1,0 +1,295 @@
+"""Generation end to end through the installed extension and the command line.
+
+Most tests run the real pipeline (text encoder, sampler, retargeting, keyframing) on a small
+random model written by the test, so they check the plumbing, not the motion's quality; the
+last one runs the embedded default checkpoint and is skipped until it is committed. The keying
+tests with made-up motions need no model at all.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+
+import numpy as np
+import pytest
+from addon_harness import REPO, bpy_env, build_zip, run_bpy
+
+pytestmark = pytest.mark.bpy
+
+
+@pytest.fixture(scope="module")
+def extension_zip(tmp_path_factory):
+    return build_zip(tmp_path_factory.mktemp("dist"))
+
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory):
+    """A small random FreeMotion checkpoint in the real file format (weights + config)."""
+    torch = pytest.importorskip("torch")
+    from core import motion
+    from core.model.checkpoint import save_checkpoint
+    from core.model.config import ModelConfig
+    from core.model.freemotion import FreeMotion
+    from core.text import MODEL_ID
+
+    torch.manual_seed(0)
+    model = FreeMotion(ModelConfig.tiny(text_dim=384))
+    with torch.no_grad():  # give zero-initialised output layers some weight: samples are not all zeros
+        for p in model.parameters():
+            if p.abs().sum() == 0:
+                p.normal_(0, 0.02)
+    norm = motion.Normalizer(np.zeros(262, np.float32), np.ones(262, np.float32))
+    path = tmp_path_factory.mktemp("ckpt") / "tiny"
+    weights, _config = save_checkpoint(path, model, norm, MODEL_ID, {"stage": 2})
+    return weights
+
+
+SCENE = """
+import math
+rig = sys.modules[EXTENSION_MODULE + ".rig"]
+operators = sys.modules[EXTENSION_MODULE + ".operators"]
+generation = sys.modules[EXTENSION_MODULE + ".generation"]
+scene = bpy.context.scene
+scene.render.fps = 24  # not the model's 30: keys must be resampled by time
+fm = scene.freemotion
+prefs = bpy.context.preferences.addons[EXTENSION_MODULE].preferences
+prefs.checkpoint = CHECKPOINT
+
+# Character 1 keys an existing rig that already has an action, and follows a straight path.
+existing = rig.create_rig("Existing")
+existing.animation_data_create()
+old_action = bpy.data.actions.new("Old take")
+existing.animation_data.action = old_action
+curve = bpy.data.curves.new("Path", 'CURVE')
+spline = curve.splines.new('POLY')
+spline.points.add(1)
+spline.points[0].co = (0.0, 0.0, 0.0, 1.0)
+spline.points[1].co = (1.5, 0.0, 0.0, 1.0)
+path = bpy.data.objects.new("Path", curve)
+scene.collection.objects.link(path)
+
+bpy.ops.freemotion.character_add()
+bpy.ops.freemotion.character_add()
+first, second = fm.characters
+first.prompt, first.target, first.path = "a person walks", existing, path
+first.seconds, first.start_frame = 1.0, 1
+second.prompt, second.seconds, second.start_frame = "a person waves at them", 1.5, 11
+fm.sampler.steps = 3
+"""
+
+
+GENERATE_AND_UNDO = (
+    SCENE
+    + """
+bpy.ops.ed.undo_push(message="before FreeMotion")
+before = data_counts()
+actions_before = sorted(a.name for a in bpy.data.actions)
+result = bpy.ops.freemotion.generate('EXEC_DEFAULT', True)  # True: record an undo step, as the UI does
+RESULT["result"] = sorted(result)
+RESULT["status"] = bpy.context.window_manager.freemotion_status.message
+after = data_counts()
+RESULT["new"] = {k: after[k] - before[k] for k in after}
+new_actions = [a for a in bpy.data.actions if a.name not in actions_before]
+RESULT["ranges"] = sorted([list(a.frame_range) for a in new_actions])
+RESULT["old_kept"] = [old_action.name in bpy.data.actions, bpy.data.actions["Old take"].use_fake_user]
+RESULT["existing_action"] = existing.animation_data.action.name
+RESULT["created_target"] = fm.characters[1].target.name if fm.characters[1].target else None
+RESULT["created_is_armature"] = fm.characters[1].target.type if fm.characters[1].target else None
+
+bpy.ops.ed.undo()
+RESULT["after_undo"] = data_counts() == before
+RESULT["actions_after_undo"] = sorted(a.name for a in bpy.data.actions) == actions_before
+RESULT["target_after_undo"] = bpy.context.scene.freemotion.characters[1].target is None
+"""
+)
+
+
+@pytest.mark.slow
+def test_generate_keys_every_character_in_one_undo_step(extension_zip, tiny_checkpoint, tmp_path):
+    body = f"ZIP = {str(extension_zip)!r}\nCHECKPOINT = {str(tiny_checkpoint)!r}\ninstall(ZIP)\n"
+    r = run_bpy(body + GENERATE_AND_UNDO, tmp_path)
+    assert r["result"] == ["FINISHED"], r
+    assert r["status"].startswith("Keyed 2 characters")
+    assert r["new"]["actions"] == 2 and r["new"]["armatures"] == 1  # one rig created, one reused
+    # 1 s and 1.5 s at 24 fps, starting at frames 1 and 11 (resampled by time, not by frame index).
+    assert r["ranges"] == [[1.0, 24.0], [11.0, 46.0]]
+    assert r["old_kept"] == [True, True]
+    assert r["existing_action"] != "Old take"
+    assert r["created_is_armature"] == "ARMATURE"
+    assert r["after_undo"] and r["actions_after_undo"] and r["target_after_undo"]
+
+
+WORKER = (
+    SCENE
+    + """
+import time
+before = data_counts()
+plan = generation.build_plan(scene)
+generation.check_request(plan, CHECKPOINT)
+
+def finish(job):
+    job.start()
+    while not job.done.wait(0.05):
+        pass
+    return job
+
+job = finish(operators.Job(plan, CHECKPOINT, 1))
+RESULT["progress"] = list(job.progress)
+RESULT["motions"] = [m.positions.shape[0] for m in job.motions]
+RESULT["error"] = job.error
+
+cancelled = operators.Job(plan, CHECKPOINT, 1)
+cancelled.cancel_event.set()
+finish(cancelled)
+RESULT["cancel"] = [cancelled.cancelled, cancelled.error, cancelled.motions]
+RESULT["unchanged"] = data_counts() == before
+"""
+)
+
+
+@pytest.mark.slow
+def test_worker_thread_reports_progress_and_cancels(extension_zip, tiny_checkpoint, tmp_path):
+    body = f"ZIP = {str(extension_zip)!r}\nCHECKPOINT = {str(tiny_checkpoint)!r}\ninstall(ZIP)\n"
+    r = run_bpy(body + WORKER, tmp_path)
+    assert r["error"] is None
+    assert r["progress"] == [1, 2, 3, 3]  # last character (from 0), of 2, last step of 3
+    assert r["motions"] == [30, 45]  # model frames at 30 fps
+    assert r["cancel"][0] is True and "cancel" in r["cancel"][1].lower() and r["cancel"][2] is None
+    assert r["unchanged"] is True
+
+
+ROLLBACK = """
+install(ZIP)
+core_motion = sys.modules[EXTENSION_MODULE + "._core"].load("motion")
+core_scene = sys.modules[EXTENSION_MODULE + "._core"].scene
+skeleton = sys.modules[EXTENSION_MODULE + "._core"].skeleton
+generation = sys.modules[EXTENSION_MODULE + ".generation"]
+import numpy as np
+
+def made_up_motion(frames, shift):
+    rotations = np.tile(np.eye(3), (frames, 22, 1, 1))
+    root = np.zeros((frames, 3))
+    root[:, 0] = shift + np.linspace(0.0, 1.0, frames)
+    root[:, 1] = skeleton.rest_pelvis_height()
+    positions = core_motion.forward_kinematics(rotations, root, skeleton.REST_OFFSETS)
+    return core_scene.PersonMotion("made up", positions, rotations, root, np.zeros((frames, 4)),
+                                   skeleton.REST_OFFSETS.copy())
+
+fm = bpy.context.scene.freemotion
+for prompt in ("a person stands", "a person stands too"):
+    bpy.ops.freemotion.character_add()
+    fm.characters[-1].prompt = prompt
+    fm.characters[-1].seconds = 1.0
+plan = generation.build_plan(bpy.context.scene)
+good = made_up_motion(30, 0.0)
+
+before = data_counts()
+broken = made_up_motion(30, 2.0)
+broken.rotations = broken.rotations[:, :21]  # not the 22-joint body: retargeting it must fail
+try:
+    generation.apply(bpy.context, plan, [good, broken])
+    RESULT["raised"] = None
+except Exception as exc:
+    RESULT["raised"] = type(exc).__name__
+RESULT["unchanged_after_failure"] = data_counts() == before
+RESULT["targets_after_failure"] = [c.target is None for c in fm.characters]
+
+summary = generation.apply(bpy.context, plan, [good, made_up_motion(30, 2.0)])
+RESULT["summary"] = summary
+after = data_counts()
+RESULT["new"] = {k: after[k] - before[k] for k in after}
+rigs = [c.target for c in fm.characters]
+RESULT["rigs"] = [r.type for r in rigs]
+
+# A second run keys the same rigs with new actions; the first takes stay, with fake users.
+first_actions = [r.animation_data.action for r in rigs]
+again = generation.build_plan(bpy.context.scene)
+RESULT["second_run_targets"] = [c.target == r.name for c, r in zip(again.characters, rigs)]
+generation.apply(bpy.context, again, [good, made_up_motion(30, 2.0)])
+RESULT["second_run_objects"] = data_counts()["objects"] - after["objects"]
+RESULT["second_run_new_actions"] = [r.animation_data.action != a for r, a in zip(rigs, first_actions)]
+RESULT["first_takes_kept"] = [a.name in bpy.data.actions and a.use_fake_user for a in first_actions]
+"""
+
+
+def test_keying_is_all_or_nothing_and_keeps_earlier_takes(extension_zip, tmp_path):
+    r = run_bpy(f"ZIP = {str(extension_zip)!r}\n" + ROLLBACK, tmp_path)
+    assert r["raised"] is not None
+    assert r["unchanged_after_failure"] is True and r["targets_after_failure"] == [True, True]
+    assert r["summary"].startswith("Keyed 2 characters")
+    assert r["new"]["actions"] == 2 and r["new"]["armatures"] == 2
+    assert r["rigs"] == ["ARMATURE", "ARMATURE"]
+    assert r["second_run_targets"] == [True, True] and r["second_run_objects"] == 0
+    assert r["second_run_new_actions"] == [True, True] and r["first_takes_kept"] == [True, True]
+
+
+def _run_cli(tmp_path, *args, timeout=600):
+    return subprocess.run(
+        [sys.executable, "-m", "freemotion_blender.cli", *args],
+        cwd=REPO,
+        env=bpy_env(tmp_path / "blender_user"),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+READ_BACK = """
+bpy.ops.wm.open_mainfile(filepath=BLEND)
+scene = bpy.context.scene
+arms = [o for o in scene.objects if o.type == 'ARMATURE']
+RESULT["armatures"] = len(arms)
+RESULT["actions"] = [o.animation_data.action.name if o.animation_data and o.animation_data.action else None
+                     for o in arms]
+RESULT["frames"] = [scene.frame_start, scene.frame_end, scene.render.fps]
+RESULT["camera"] = scene.camera is not None
+"""
+
+
+def _check_cli_outputs(tmp_path, proc, characters: int, seconds: float):
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    blend, preview, bvh_dir = tmp_path / "scene.blend", tmp_path / "preview.png", tmp_path / "bvh"
+    assert blend.is_file() and preview.is_file()
+    from core import bvh
+
+    files = sorted(bvh_dir.glob("*.bvh"))
+    assert len(files) == characters
+    for f in files:
+        clip = bvh.read(f)
+        assert len(clip.names) == 22 and clip.num_frames == round(seconds * 30)
+    assert preview.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    r = run_bpy(f"BLEND = {str(blend)!r}\n" + READ_BACK, tmp_path, name="read_back")
+    assert r["armatures"] == characters and all(r["actions"])
+    assert r["frames"] == [1, round(seconds * 30), 30] and r["camera"]
+
+
+@pytest.mark.slow
+def test_cli_writes_blend_preview_and_bvh(tiny_checkpoint, tmp_path):
+    proc = _run_cli(
+        tmp_path,
+        *("--character", "a person waves", "--character", "a person walks to them"),
+        *("--interaction", "two friends meet", "--seconds", "1", "--steps", "2"),
+        *("--checkpoint", str(tiny_checkpoint), "--out", str(tmp_path / "scene.blend")),
+        *("--preview", str(tmp_path / "preview.png"), "--bvh-dir", str(tmp_path / "bvh")),
+    )
+    _check_cli_outputs(tmp_path, proc, characters=2, seconds=1.0)
+
+
+DEFAULT_WEIGHTS = REPO / "core" / "weights" / "freemotion_default.safetensors"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not DEFAULT_WEIGHTS.is_file(), reason="the default checkpoint is not committed yet")
+def test_default_checkpoint_end_to_end(extension_zip, tmp_path):
+    with zipfile.ZipFile(extension_zip) as zf:
+        assert "core/weights/freemotion_default.safetensors" in zf.namelist()
+    proc = _run_cli(
+        tmp_path,
+        *("--character", "a person waves with the right hand", "--character", "a person walks to them"),
+        *("--character", "a person watches them", "--seconds", "3", "--steps", "20"),
+        *("--out", str(tmp_path / "scene.blend"), "--preview", str(tmp_path / "preview.png")),
+        *("--bvh-dir", str(tmp_path / "bvh")),
+    )
+    _check_cli_outputs(tmp_path, proc, characters=3, seconds=3.0)

@@ -1,0 +1,278 @@
+"""Retargeting onto the own rig, Rigify's metarig and a BVH-imported rig; bone maps; foot planting.
+
+Every test starts from Blender's empty factory scene and checks the keyed rig as Blender
+evaluates it (pose-bone heads after ``frame_set``), not the solver's own arrays.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from addon_motions import walk, write_bandai_bvh
+
+bpy = pytest.importorskip("bpy")
+import addon_utils  # noqa: E402  (on sys.path once bpy is imported)
+
+from core.skeleton import JOINT_INDEX, JOINT_NAMES, model_to_blender  # noqa: E402
+from freemotion_blender import bone_maps, keyframes, retarget, rig  # noqa: E402
+
+pytestmark = pytest.mark.bpy
+
+
+@pytest.fixture(autouse=True)
+def empty_scene():
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    yield
+
+
+def posed_heads(obj, bones, frame: int) -> np.ndarray:
+    """World positions [len(bones), 3] of pose-bone heads at a scene frame."""
+    bpy.context.scene.frame_set(frame)
+    world = np.array(obj.matrix_world)
+    heads = np.array([obj.pose.bones[b].head for b in bones])
+    return heads @ world[:3, :3].T + world[:3, 3]
+
+
+def angle(a: np.ndarray, b: np.ndarray) -> float:
+    cos = np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b))
+    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+
+
+def direction_errors(obj, motion, bone_map, frame_start: int = 1, step: int = 6) -> dict[str, float]:
+    """Worst angle (degrees) per checked direction between the keyed rig and the generated joints:
+    every bone towards its mapped child; for the pelvis and chest the spine direction and the
+    left-minus-right direction of their side children."""
+    mapped = {JOINT_INDEX[j]: b for j, b in bone_map.bones.items()}
+    pairs = []  # (label, (joint a, joint b) the direction runs from a to b)
+    for j, bone in mapped.items():
+        children = retarget._next_mapped(j, mapped)
+        branch = retarget._branch(children)
+        if branch is not None:
+            pairs.append((f"{bone} up", (j, branch[0])))
+            pairs.append((f"{bone} across", (branch[2], branch[1])))
+        elif children:
+            pairs.append((bone, (j, children[0])))
+    names = list(mapped.values())
+    worst: dict[str, float] = {}
+    for f in range(0, motion.positions.shape[0], step):
+        heads = dict(zip(names, posed_heads(obj, names, frame_start + f), strict=True))
+        for label, (a, b) in pairs:
+            keyed = heads[mapped[b]] - heads[mapped[a]]
+            generated = model_to_blender(motion.positions[f, b] - motion.positions[f, a])
+            worst[label] = max(worst.get(label, 0.0), angle(keyed, generated))
+    return worst
+
+
+def ankle_slide(obj, motion, bone_map) -> float:
+    """Mean horizontal ankle travel per frame (metres) over frames where the contacts say the
+    ankle is down, on the keyed rig."""
+    bones = [bone_map.bones["left_ankle"], bone_map.bones["right_ankle"]]
+    ankles = np.array([posed_heads(obj, bones, 1 + f) for f in range(motion.positions.shape[0])])
+    travel, count = 0.0, 0
+    for k, channel in enumerate(retarget.ANKLE_CONTACT_CHANNELS):
+        down = motion.contacts[:, channel] > 0.5
+        both = down[1:] & down[:-1]
+        step = np.linalg.norm(np.diff(ankles[:, k, :2], axis=0), axis=-1)
+        travel += float(step[both].sum())
+        count += int(both.sum())
+    return travel / count
+
+
+# -- the own rig --------------------------------------------------------------------------------------
+
+
+def test_own_rig_rest_pose_is_canonical_and_rolls_are_simple():
+    motion = walk(10)
+    obj = rig.create_rig("Rest", motion.offsets)
+    assert [b.name for b in obj.data.bones] == list(JOINT_NAMES)
+    heads, _, _ = rig.rest_bones(motion.offsets)
+    got = np.array([b.head_local for b in obj.data.bones])
+    np.testing.assert_allclose(got, heads, atol=1e-5)
+    assert got[:, 2].min() == pytest.approx(0.0, abs=1e-5)  # standing on the floor
+    for name in ("pelvis", "spine1", "left_knee", "left_shoulder", "right_elbow", "head", "left_foot"):
+        matrix = np.array(obj.data.bones[name].matrix_local.to_3x3())
+        np.testing.assert_allclose(np.abs(matrix).max(axis=0), 1.0, atol=1e-4, err_msg=name)  # a signed permutation
+    spine_z = np.array(obj.data.bones["spine1"].matrix_local.to_3x3().col[2])
+    np.testing.assert_allclose(spine_z, [0.0, -1.0, 0.0], atol=1e-5)  # Z forward (the character faces -Y)
+
+
+def test_own_rig_fk_reproduces_generated_joints():
+    motion = walk(90, turn=0.8, seed=3)
+    obj = rig.create_rig("Walker", motion.offsets)
+    bone_map = bone_maps.detect_bone_map(obj)
+    assert bone_map.name == "freemotion"
+    channels = retarget.solve(obj, motion, bone_map, plant_feet=False)
+    assert channels.scale == pytest.approx(1.0)
+    keyframes.write_action(obj, channels, "Walker", 1, 30)
+    worst = 0.0
+    for f in range(0, 90, 4):
+        heads = posed_heads(obj, JOINT_NAMES, 1 + f)
+        worst = max(worst, float(np.linalg.norm(heads - model_to_blender(motion.positions[f]), axis=-1).max()))
+    assert worst < 0.01
+
+
+def test_own_rig_follows_its_object_transform():
+    motion = walk(30, seed=5)
+    obj = rig.create_rig("Moved", motion.offsets)
+    obj.location = (2.0, -1.0, 0.5)
+    obj.rotation_euler = (0.0, 0.0, 0.7)
+    bpy.context.view_layer.update()
+    channels = retarget.solve(obj, motion, bone_maps.detect_bone_map(obj), plant_feet=False)
+    keyframes.write_action(obj, channels, "Moved", 1, 30)
+    heads = posed_heads(obj, JOINT_NAMES, 21)
+    np.testing.assert_allclose(heads, model_to_blender(motion.positions[20]), atol=0.01)
+
+
+# -- other rigs -----------------------------------------------------------------------------------------
+
+
+def test_rigify_metarig_bone_directions_match():
+    addon_utils.enable("rigify", default_set=True)
+    bpy.ops.object.armature_human_metarig_add()
+    metarig = bpy.context.object
+    motion = walk(60, seed=1)
+    bone_map = bone_maps.detect_bone_map(metarig)
+    assert bone_map.name == "rigify_metarig"
+    channels = retarget.solve(metarig, motion, bone_map, plant_feet=False)
+    keyframes.write_action(metarig, channels, "Meta", 1, 30)
+    worst = direction_errors(metarig, motion, bone_map)
+    assert len(worst) >= 17
+    assert max(worst.values()) < 5.0, sorted(worst.items(), key=lambda kv: -kv[1])[:3]
+    assert channels.scale > 1.1  # the metarig is taller than the generated person
+
+
+def test_bvh_imported_bandai_rig_bone_directions_match(tmp_path):
+    addon_utils.enable("io_anim_bvh", default_set=True)
+    path = write_bandai_bvh(tmp_path / "bandai.bvh")
+    assert bpy.ops.import_anim.bvh(filepath=str(path), global_scale=0.01) == {"FINISHED"}
+    obj = bpy.context.object
+    imported = obj.animation_data.action
+    assert obj.pose.bones["Hips"].rotation_mode == "ZXY"  # the importer's native Euler order
+    bone_map = bone_maps.detect_bone_map(obj)
+    assert bone_map.name == "bandai_namco"
+    assert "spine2" not in bone_map.bones  # composed through
+    motion = walk(60, turn=-0.5, seed=2)
+    channels = retarget.solve(obj, motion, bone_map, plant_feet=False)
+    assert "joint_Root" in channels.rest_bones
+    action = keyframes.write_action(obj, channels, "Bandai", 1, 30)
+    worst = direction_errors(obj, motion, bone_map)
+    assert max(worst.values()) < 5.0, sorted(worst.items(), key=lambda kv: -kv[1])[:3]
+    # The importer's take stays in the file; the bones kept their rotation mode.
+    assert imported.use_fake_user and obj.animation_data.action == action
+    assert obj.pose.bones["Hips"].rotation_mode == "ZXY"
+    # The pelvis lands on the scaled generated mid-hips point.
+    hips = posed_heads(obj, ["UpperLeg_L", "UpperLeg_R"], 31).mean(axis=0)
+    ground0 = motion.positions[0, 0] * [1.0, 0.0, 1.0]
+    mid = 0.5 * (motion.positions[30, 1] + motion.positions[30, 2])
+    np.testing.assert_allclose(hips, model_to_blender((mid - ground0) * channels.scale + ground0), atol=0.01)
+
+
+def test_foot_planting_lowers_sliding():
+    motion = walk(90, speed=1.6, seed=4)  # the root outruns the legs: stance feet slide
+    obj = rig.create_rig("Slider", motion.offsets)
+    bone_map = bone_maps.detect_bone_map(obj)
+    keyframes.write_action(obj, retarget.solve(obj, motion, bone_map, plant_feet=False), "Slider", 1, 30)
+    sliding = ankle_slide(obj, motion, bone_map)
+    keyframes.write_action(obj, retarget.solve(obj, motion, bone_map, plant_feet=True), "Slider", 1, 30)
+    planted = ankle_slide(obj, motion, bone_map)
+    assert sliding > 0.01
+    assert planted < 0.25 * sliding
+    # Planting moves legs only: the pelvis and the arms stay where they were generated.
+    keep = ["pelvis", "spine3", "left_wrist", "right_wrist", "head"]
+    np.testing.assert_allclose(
+        posed_heads(obj, keep, 46), model_to_blender(motion.positions[45, [JOINT_INDEX[n] for n in keep]]), atol=0.01
+    )
+
+
+def test_plant_positions_keeps_bone_lengths():
+    motion = walk(60, speed=1.5)
+    planted = retarget.plant_positions(motion.positions, motion.contacts)
+    for a, b in ((1, 4), (4, 7), (2, 5), (5, 8), (7, 10)):
+        np.testing.assert_allclose(
+            np.linalg.norm(planted[:, b] - planted[:, a], axis=-1),
+            np.linalg.norm(motion.positions[:, b] - motion.positions[:, a], axis=-1),
+            atol=1e-6,
+        )
+    assert not np.allclose(planted[:, 7], motion.positions[:, 7])
+
+
+# -- bone maps ----------------------------------------------------------------------------------------------
+
+
+def _armature(names_parents: list[tuple[str, str | None]]):
+    data = bpy.data.armatures.new("Named")
+    obj = bpy.data.objects.new("Named", data)
+    bpy.context.scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.object.mode_set(mode="EDIT")
+    for k, (name, parent) in enumerate(names_parents):
+        bone = data.edit_bones.new(name)
+        bone.head = (0.0, 0.0, 0.1 * k)
+        bone.tail = (0.0, 0.05, 0.1 * k)
+        if parent:
+            bone.parent = data.edit_bones[parent]
+    bpy.ops.object.mode_set(mode="OBJECT")
+    return obj
+
+
+def test_detects_prefixed_mixamo_and_lists_missing_bones():
+    names = [(f"mixamorig:{b}", None) for b in bone_maps.MIXAMO.bones.values()]
+    obj = _armature(names)
+    detected = bone_maps.detect_bone_map(obj)
+    assert detected.name == "mixamo" and detected.bones["pelvis"] == "mixamorig:Hips"
+    assert detected.bones["left_wrist"] == "mixamorig:LeftHand"
+
+    obj2 = _armature([(b, None) for b in bone_maps.MIXAMO.bones.values() if b not in ("LeftHand", "RightFoot")])
+    with pytest.raises(bone_maps.BoneMapError) as info:
+        bone_maps.detect_bone_map(obj2)
+    message = str(info.value)
+    assert "Mixamo" in message and "LeftHand" in message and "RightFoot" in message
+
+
+def test_every_preset_maps_the_required_joints_to_distinct_bones():
+    for preset in bone_maps.PRESETS:
+        assert set(bone_maps.REQUIRED_JOINTS) <= set(preset.bones), preset.name
+        assert len(set(preset.bones.values())) == len(preset.bones), preset.name
+        assert set(preset.bones) <= set(JOINT_NAMES), preset.name
+
+
+def test_bone_map_json_round_trip_and_errors(tmp_path):
+    path = tmp_path / "my_rig.json"
+    bone_maps.save_bone_map(bone_maps.DAZ_SALSA, path)
+    data = json.loads(path.read_text())
+    assert data["left_knee"] == "lShin" and "left_foot" not in data
+    loaded = bone_maps.load_bone_map(path)
+    assert loaded.bones == bone_maps.DAZ_SALSA.bones and loaded.name == "my_rig"
+
+    path.write_text(json.dumps({"pelvis": "hip", "elbow_left": "x"}))
+    with pytest.raises(bone_maps.BoneMapError, match="elbow_left"):
+        bone_maps.load_bone_map(path)
+    path.write_text(json.dumps({"pelvis": "hip"}))
+    with pytest.raises(bone_maps.BoneMapError, match="left_hip"):
+        bone_maps.load_bone_map(path)
+    path.write_text("{not json")
+    with pytest.raises(bone_maps.BoneMapError, match="cannot read"):
+        bone_maps.load_bone_map(path)
+
+
+def test_custom_map_naming_absent_bones_is_refused():
+    motion = walk(10)
+    obj = rig.create_rig("Custom", motion.offsets)
+    custom = bone_maps.from_dict({**bone_maps.OWN.bones, "head": "skull"})
+    with pytest.raises(bone_maps.BoneMapError, match="skull"):
+        retarget.solve(obj, motion, custom)
+
+
+def test_custom_map_may_skip_joints():
+    """A map without spine2, neck or toes still drives the rig: the solver composes through."""
+    motion = walk(40, seed=6)
+    obj = rig.create_rig("Sparse", motion.offsets)
+    bones = {j: b for j, b in bone_maps.OWN.bones.items() if j not in ("spine2", "neck", "left_foot", "right_foot")}
+    sparse = bone_maps.from_dict(bones)
+    channels = retarget.solve(obj, motion, sparse, plant_feet=False)
+    assert "spine2" not in channels.rotations and "neck" in channels.rest_bones
+    keyframes.write_action(obj, channels, "Sparse", 1, 30)
+    worst = direction_errors(obj, motion, sparse)
+    assert max(worst.values()) < 5.0
