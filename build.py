@@ -27,7 +27,8 @@ MANIFEST_NAME = "blender_manifest.toml"
 
 EXCLUDED_DIRS = {"__pycache__", "tests", ".pytest_cache", ".ruff_cache", ".mypy_cache", "cache"}
 EXCLUDED_SUFFIXES = {".pyc", ".pyo", ".orig", ".rej", ".swp"}
-EXCLUDED_NAMES = {MANIFEST_NAME}
+# The evaluator's weights serve `python -m core.evaluate`, never the add-on.
+EXCLUDED_NAMES = {MANIFEST_NAME, "evaluator.safetensors", "evaluator.json", "EVALUATOR_CARD.md"}
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 

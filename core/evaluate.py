@@ -233,10 +233,18 @@ def select(n_items: int, limit: int | None, seed: int, always: int = 0) -> list[
 # --- one replication ---------------------------------------------------------------------------------------
 
 
+MM_SEED_STEP = 10_007  # generation seeds of MultiModality repeats: clip seed + r * step
+
+
+def replication_seed(seed: int, rep: int) -> int:
+    """The base seed of replication ``rep``: data draws and generation seeds derive from it."""
+    return seed + 1_000_003 * rep
+
+
 def replicate(rep: int, ctx: dict, runner: Runner, args, progress) -> dict:
     """Every set of one replication: metrics per row, plus embeddings' sample counts."""
     ev, cache = ctx["evaluators"], ctx["cache"]
-    seed = args.seed + 1000 * rep
+    seed = replication_seed(args.seed, rep)
 
     def rng():
         # The same draws (batch shuffle, Diversity and MultiModality indices) for every row of a
@@ -270,7 +278,9 @@ def replicate(rep: int, ctx: dict, runner: Runner, args, progress) -> dict:
             if i < args.mm_prompts:
                 reps = [gen[-1]]
                 for r in range(1, args.mm_repeats):
-                    more = runner.scene([s.person_texts[0]], gen_frames(s), "", [seeds[0] + 7 * r], "mm")
+                    more = runner.scene(
+                        [s.person_texts[0]], gen_frames(s), "", [seeds[0] + MM_SEED_STEP * r], "mm"
+                    )
                     reps.append(features_of(more))
                 mm.append(ev.single.embed_motions(reps))
         gen_m = ev.single.embed_motions(gen)
@@ -310,7 +320,7 @@ def replicate(rep: int, ctx: dict, runner: Runner, args, progress) -> dict:
             if i < args.mm_prompts and not args.no_pair_mm:
                 reps = [gen[-1]]
                 for r in range(1, args.mm_repeats):
-                    more_seeds = [x + 7 * r for x in seeds]
+                    more_seeds = [x + MM_SEED_STEP * r for x in seeds]
                     more = runner.scene(list(s.person_texts), frames, s.interaction, more_seeds, "mm")
                     reps.append(features_of(more))
                 mm.append(ev.pair.embed_motions(reps))
@@ -541,7 +551,7 @@ def run(args, log=None) -> dict:
             "steps": args.steps,
             "guidance": guidance,
             "replications": args.replications,
-            "seeds": [args.seed + 1000 * r for r in range(args.replications)],
+            "seeds": [replication_seed(args.seed, r) for r in range(args.replications)],
             "batch_sizes": batch_sizes,
             "max_clips": args.max_clips,
             "mm_prompts": args.mm_prompts,

@@ -64,7 +64,9 @@ def curve_points(obj, depsgraph=None) -> np.ndarray:
     """World-space points [N, 3] along the curve object's first spline, in spline order."""
     if obj is None or getattr(obj, "type", None) != "CURVE":
         kind = getattr(obj, "type", type(obj).__name__)
-        raise ValueError(f"'{getattr(obj, 'name', obj)}' is not a curve object ({kind}); draw a path with Add > Curve")
+        raise ValueError(
+            f"'{getattr(obj, 'name', obj)}' is not a curve object ({kind}); draw a path with Add > Curve"
+        )
     if len(obj.data.splines) == 0:
         raise ValueError(f"the curve '{obj.name}' has no splines; draw at least one")
     depsgraph = depsgraph or bpy.context.evaluated_depsgraph_get()
@@ -146,7 +148,9 @@ def _key_frames(obj) -> list[float]:
     return sorted(frames)
 
 
-def waypoints_from_empties(empties, fps: float, frame_start: int, frame_count: int | None = None) -> np.ndarray:
+def waypoints_from_empties(
+    empties, fps: float, frame_start: int, frame_count: int | None = None
+) -> np.ndarray:
     """[F, 2] model ground targets with NaN rows where the path is free: one way-point per
     location key of each empty, at that key's time (scene frames at ``fps`` from ``frame_start``
     mapped to model frames). F is ``frame_count`` or one past the last way-point."""
@@ -157,7 +161,9 @@ def waypoints_from_empties(empties, fps: float, frame_start: int, frame_count: i
         for empty in empties:
             keys = _key_frames(empty)
             if not keys:
-                raise ValueError(f"the way-point '{empty.name}' has no location keys: key it where and when to be")
+                raise ValueError(
+                    f"the way-point '{empty.name}' has no location keys: key it where and when to be"
+                )
             for frame in keys:
                 index = int(round((frame - frame_start) / fps * layout.FPS))
                 if index < 0 or (frame_count is not None and index >= frame_count):

@@ -15,7 +15,7 @@ keep their own rotation mode: tracks are written as quaternions, axis-angle or E
 from __future__ import annotations
 
 import math
-from typing import Callable, Optional
+from collections.abc import Callable
 
 import bpy
 import numpy as np
@@ -150,8 +150,12 @@ def unique_action_name(name: str) -> str:
     return f"{base} {n}"
 
 
+def _bone_path(bone: str) -> str:
+    return f'pose.bones["{bpy.utils.escape_identifier(bone)}"]'
+
+
 def _path(bone: str, prop: str) -> str:
-    return f'pose.bones["{bpy.utils.escape_identifier(bone)}"].{prop}'
+    return f"{_bone_path(bone)}.{prop}"
 
 
 class _Writer:
@@ -186,7 +190,7 @@ def write_action(
     frame_start: int,
     scene_fps: float,
     model_fps: float = 30,
-    progress: Optional[Callable[[int, int], None]] = None,
+    progress: Callable[[int, int], None] | None = None,
 ):
     """Key ``channels`` onto ``armature`` as a new action, assigned to it; returns the action.
 
@@ -237,7 +241,7 @@ def write_action(
         for (bone, name), value in channels.properties.items():
             if bone in pose_bones and name in pose_bones[bone]:
                 pose_bones[bone][name] = value
-                path = f'pose.bones["{bpy.utils.escape_identifier(bone)}"]["{bpy.utils.escape_identifier(name)}"]'
+                path = f'{_bone_path(bone)}["{bpy.utils.escape_identifier(name)}"]'
                 writer.curve(path, 0, bone, one, np.array([value]))
         animation.action = action
         animation.action_slot = slot

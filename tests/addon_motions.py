@@ -11,7 +11,7 @@ import numpy as np
 from core.motion import forward_kinematics
 from core.rotations import axis_angle_to_matrix
 from core.scene import PersonMotion
-from core.skeleton import JOINT_INDEX, NUM_JOINTS, REST_OFFSETS
+from core.skeleton import JOINT_INDEX, MIRROR_INDEX, NUM_JOINTS, REST_OFFSETS
 
 J = JOINT_INDEX
 
@@ -29,10 +29,17 @@ def walk(frames: int = 90, speed: float = 1.1, turn: float = 0.4, seed: int = 0)
     rng = np.random.default_rng(seed)
     t = np.arange(frames) / 30.0
     phase = 2 * np.pi * 0.9 * t
-    offsets = REST_OFFSETS * (1.0 + 0.05 * rng.standard_normal((NUM_JOINTS, 1)).clip(-1, 1))
+    # Bone lengths off the canonical ones by a few percent, the same on both sides.
+    stretch = 1.0 + 0.05 * rng.standard_normal(NUM_JOINTS).clip(-1, 1)
+    stretch = np.maximum(stretch, stretch[list(MIRROR_INDEX)])
+    offsets = REST_OFFSETS * stretch[:, None]
     R = np.tile(np.eye(3), (frames, NUM_JOINTS, 1, 1))
     heading = turn * t
-    R[:, 0] = _rot([0, 1, 0], heading) @ _rot([1, 0, 0], 0.05 * np.sin(2 * phase)) @ _rot([0, 0, 1], 0.04 * np.sin(phase))
+    R[:, 0] = (
+        _rot([0, 1, 0], heading)
+        @ _rot([1, 0, 0], 0.05 * np.sin(2 * phase))
+        @ _rot([0, 0, 1], 0.04 * np.sin(phase))
+    )
     for side, sign in (("left", 1.0), ("right", -1.0)):
         p = phase if side == "left" else phase + np.pi
         R[:, J[f"{side}_hip"]] = _rot([1, 0, 0], -0.45 * np.sin(p)) @ _rot([0, 0, 1], sign * 0.05)
@@ -48,7 +55,9 @@ def walk(frames: int = 90, speed: float = 1.1, turn: float = 0.4, seed: int = 0)
     R[:, J["head"]] = _rot([0, 1, 0], 0.2 * np.sin(0.5 * phase))
     # Random-but-plausible extra twist and wobble on every joint below the pelvis.
     wobble = 0.08 * rng.standard_normal((NUM_JOINTS, 3))
-    R[:, 1:] = R[:, 1:] @ _rot(wobble[1:] / np.linalg.norm(wobble[1:], axis=-1, keepdims=True), np.linalg.norm(wobble[1:], axis=-1))
+    R[:, 1:] = R[:, 1:] @ _rot(
+        wobble[1:] / np.linalg.norm(wobble[1:], axis=-1, keepdims=True), np.linalg.norm(wobble[1:], axis=-1)
+    )
     forward = np.stack([np.sin(heading), np.zeros(frames), np.cos(heading)], -1)
     root = np.cumsum(forward * speed / 30.0, axis=0) + np.array([0.3, 0.0, -0.5])
     positions = forward_kinematics(R, root, offsets)
@@ -90,7 +99,13 @@ BANDAI_JOINTS = (
     ("Foot_R", "LowerLeg_R", (0.0, -41.0, -1.0)),
     ("Toes_R", "Foot_R", (0.0, -6.0, 13.0)),
 )
-END_SITES = {"Head": (0.0, 15.0, 0.0), "Hand_L": (8.0, -8.0, 0.0), "Hand_R": (-8.0, -8.0, 0.0), "Toes_L": (0.0, 0.0, 6.0), "Toes_R": (0.0, 0.0, 6.0)}
+END_SITES = {
+    "Head": (0.0, 15.0, 0.0),
+    "Hand_L": (8.0, -8.0, 0.0),
+    "Hand_R": (-8.0, -8.0, 0.0),
+    "Toes_L": (0.0, 0.0, 6.0),
+    "Toes_R": (0.0, 0.0, 6.0),
+}
 
 
 def write_bandai_bvh(path: Path, frames: int = 2) -> Path:

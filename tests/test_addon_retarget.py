@@ -6,6 +6,7 @@ evaluates it (pose-bone heads after ``frame_set``), not the solver's own arrays.
 
 from __future__ import annotations
 
+import gzip
 import json
 
 import numpy as np
@@ -15,7 +16,7 @@ from addon_motions import walk, write_bandai_bvh
 bpy = pytest.importorskip("bpy")
 import addon_utils  # noqa: E402  (on sys.path once bpy is imported)
 
-from core.skeleton import JOINT_INDEX, JOINT_NAMES, model_to_blender  # noqa: E402
+from core.skeleton import JOINT_INDEX, JOINT_NAMES, PARENTS, model_to_blender  # noqa: E402
 from freemotion_blender import bone_maps, keyframes, retarget, rig  # noqa: E402
 
 pytestmark = pytest.mark.bpy
@@ -86,14 +87,17 @@ def ankle_slide(obj, motion, bone_map) -> float:
 def test_own_rig_rest_pose_is_canonical_and_rolls_are_simple():
     motion = walk(10)
     obj = rig.create_rig("Rest", motion.offsets)
-    assert [b.name for b in obj.data.bones] == list(JOINT_NAMES)
+    assert sorted(b.name for b in obj.data.bones) == sorted(JOINT_NAMES)
+    assert all(obj.data.bones[n].parent.name == JOINT_NAMES[p] for n, p in zip(JOINT_NAMES[1:], PARENTS[1:]))
     heads, _, _ = rig.rest_bones(motion.offsets)
-    got = np.array([b.head_local for b in obj.data.bones])
+    got = np.array([obj.data.bones[n].head_local for n in JOINT_NAMES])
     np.testing.assert_allclose(got, heads, atol=1e-5)
     assert got[:, 2].min() == pytest.approx(0.0, abs=1e-5)  # standing on the floor
     for name in ("pelvis", "spine1", "left_knee", "left_shoulder", "right_elbow", "head", "left_foot"):
         matrix = np.array(obj.data.bones[name].matrix_local.to_3x3())
-        np.testing.assert_allclose(np.abs(matrix).max(axis=0), 1.0, atol=1e-4, err_msg=name)  # a signed permutation
+        np.testing.assert_allclose(
+            np.abs(matrix).max(axis=0), 1.0, atol=1e-4, err_msg=name
+        )  # a signed permutation
     spine_z = np.array(obj.data.bones["spine1"].matrix_local.to_3x3().col[2])
     np.testing.assert_allclose(spine_z, [0.0, -1.0, 0.0], atol=1e-5)  # Z forward (the character faces -Y)
 
@@ -109,7 +113,9 @@ def test_own_rig_fk_reproduces_generated_joints():
     worst = 0.0
     for f in range(0, 90, 4):
         heads = posed_heads(obj, JOINT_NAMES, 1 + f)
-        worst = max(worst, float(np.linalg.norm(heads - model_to_blender(motion.positions[f]), axis=-1).max()))
+        worst = max(
+            worst, float(np.linalg.norm(heads - model_to_blender(motion.positions[f]), axis=-1).max())
+        )
     assert worst < 0.01
 
 
@@ -182,7 +188,9 @@ def test_foot_planting_lowers_sliding():
     # Planting moves legs only: the pelvis and the arms stay where they were generated.
     keep = ["pelvis", "spine3", "left_wrist", "right_wrist", "head"]
     np.testing.assert_allclose(
-        posed_heads(obj, keep, 46), model_to_blender(motion.positions[45, [JOINT_INDEX[n] for n in keep]]), atol=0.01
+        posed_heads(obj, keep, 46),
+        model_to_blender(motion.positions[45, [JOINT_INDEX[n] for n in keep]]),
+        atol=0.01,
     )
 
 
@@ -224,7 +232,9 @@ def test_detects_prefixed_mixamo_and_lists_missing_bones():
     assert detected.name == "mixamo" and detected.bones["pelvis"] == "mixamorig:Hips"
     assert detected.bones["left_wrist"] == "mixamorig:LeftHand"
 
-    obj2 = _armature([(b, None) for b in bone_maps.MIXAMO.bones.values() if b not in ("LeftHand", "RightFoot")])
+    obj2 = _armature(
+        [(b, None) for b in bone_maps.MIXAMO.bones.values() if b not in ("LeftHand", "RightFoot")]
+    )
     with pytest.raises(bone_maps.BoneMapError) as info:
         bone_maps.detect_bone_map(obj2)
     message = str(info.value)
@@ -269,10 +279,59 @@ def test_custom_map_may_skip_joints():
     """A map without spine2, neck or toes still drives the rig: the solver composes through."""
     motion = walk(40, seed=6)
     obj = rig.create_rig("Sparse", motion.offsets)
-    bones = {j: b for j, b in bone_maps.OWN.bones.items() if j not in ("spine2", "neck", "left_foot", "right_foot")}
+    bones = {
+        j: b for j, b in bone_maps.OWN.bones.items() if j not in ("spine2", "neck", "left_foot", "right_foot")
+    }
     sparse = bone_maps.from_dict(bones)
     channels = retarget.solve(obj, motion, sparse, plant_feet=False)
     assert "spine2" not in channels.rotations and "neck" in channels.rest_bones
     keyframes.write_action(obj, channels, "Sparse", 1, 30)
     worst = direction_errors(obj, motion, sparse)
     assert max(worst.values()) < 5.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "pattern, preset",
+    [
+        ("bandai-namco/*/data/*.bvh.gz", "bandai_namco"),
+        ("cmu/subjects/*/*.bvh.gz", "cmu_cc_base"),
+        ("cmu-salsa/*/*.bvh.gz", "daz_salsa"),
+    ],
+)
+def test_rigs_imported_from_the_real_data_are_detected_and_driven(shared_data, tmp_path, pattern, preset):
+    """Blender's BVH importer on the smallest real clip of each source skeleton (unpacked to tmp)."""
+    files = sorted(shared_data.glob(pattern), key=lambda p: p.stat().st_size)
+    if not files:
+        pytest.skip(f"no {pattern} under {shared_data}")
+    bvh = tmp_path / files[0].name.removesuffix(".gz")
+    bvh.write_bytes(gzip.decompress(files[0].read_bytes()))
+    addon_utils.enable("io_anim_bvh", default_set=True)
+    assert bpy.ops.import_anim.bvh(filepath=str(bvh), global_scale=0.01) == {"FINISHED"}
+    obj = bpy.context.object
+    bone_map = bone_maps.detect_bone_map(obj)
+    assert bone_map.name == preset
+    motion = walk(45, seed=8)
+    keyframes.write_action(obj, retarget.solve(obj, motion, bone_map, plant_feet=False), "Real", 1, 30)
+    worst = direction_errors(obj, motion, bone_map, step=11)
+    assert max(worst.values()) < 5.0, sorted(worst.items(), key=lambda kv: -kv[1])[:3]
+
+
+@pytest.mark.slow
+def test_generated_rigify_rig_is_driven_through_its_fk_controls():
+    """The keys go on the FK controls; the ORG- bones (which the deform bones follow) must end up
+    pointing where the generated joints do."""
+    addon_utils.enable("rigify", default_set=True)
+    bpy.ops.object.armature_human_metarig_add()
+    bpy.ops.pose.rigify_generate()
+    obj = bpy.context.object
+    bone_map = bone_maps.detect_bone_map(obj)
+    assert bone_map.name == "rigify"
+    motion = walk(40, seed=9)
+    keyframes.write_action(obj, retarget.solve(obj, motion, bone_map, plant_feet=False), "Rigify", 1, 30)
+    assert obj.pose.bones["thigh_parent.L"]["IK_FK"] == 1.0
+    # Read the result off the ORG- bones, with the metarig's names as the map.
+    org = bone_maps.BoneMap("org", {j: "ORG-" + b for j, b in bone_maps.RIGIFY_METARIG.bones.items()})
+    worst = direction_errors(obj, motion, org, step=13)
+    worst.pop("ORG-spine up")  # spine.001, below the torso pivot, is composed through (see bone_maps)
+    assert max(worst.values()) < 5.0, sorted(worst.items(), key=lambda kv: -kv[1])[:3]

@@ -14,7 +14,15 @@ from core.data.hints import HintMotionDataset, random_hint_mask
 from core.model import FreeMotion, ModelConfig, load_checkpoint, save_checkpoint
 from core.model.config import LATER_FIELDS
 from core.model.control import ControlSignal
-from core.model.implicit import CONTROL_JOINTS, HINT_DIM, HintBlock, hint_error, hint_from_signal
+from core.model.freemotion import SPATIAL_MODULES as SPATIAL
+from core.model.implicit import (
+    CONTROL_JOINTS,
+    HINT_DIM,
+    HintBlock,
+    hint_error,
+    hint_from_motion,
+    hint_from_signal,
+)
 from core.scene import CheckpointMismatch, PersonSpec, SamplerSettings, SceneRequest
 from core.skeleton import REST_OFFSETS
 from core.text import MODEL_ID
@@ -97,7 +105,8 @@ def test_the_branch_at_initialisation_leaves_the_output_unchanged(P):
         extended = plain.with_control_branch().eval()
         assert extended.config.control_branch and not plain.config.control_branch
         assert torch.equal(
-            extended(x, t, text, mask, cond, cond_mask, hint, hint_mask), plain(x, t, text, mask, cond, cond_mask)
+            extended(x, t, text, mask, cond, cond_mask, hint, hint_mask),
+            plain(x, t, text, mask, cond, cond_mask),
         )
 
 
@@ -198,72 +207,217 @@ def test_stage_three_trains_only_the_branch():
     model.set_stage(3)
     model.train()
     assert not model.generation.training and not model.interaction.training and model.spatial.training
-    trained = {id(p) for n in ("spatial", "input_hint_block", "spatial_zero_linear") for p in getattr(model, n).parameters()}
+    trained = {id(p) for n in SPATIAL for p in getattr(model, n).parameters()}
     assert {id(p) for p in model.parameters() if p.requires_grad} == trained
     model.set_stage(1)
     model.train()
-    assert model.generation.training and not model.spatial.parameters().__next__().requires_grad
+    assert model.generation.training and not any(p.requires_grad for p in model.spatial.parameters())
     with pytest.raises(ValueError, match="control branch"):
         FreeMotion(ModelConfig.tiny()).set_stage(3)
 
 
-def synthetic_batch(config: ModelConfig, n: int = 8, frames: int = 16, seed: int = 0) -> dict:
-    """Smooth random motions, each far from the others, with random hints as stage 3 draws them."""
+class Centimetres:
+    """Normalised unit = 5 cm everywhere, so the geometric losses of random motions stay moderate."""
+
+    mean = np.zeros(262, np.float32)
+    std = np.full(262, 0.05, np.float32)
+
+
+def placed_batch(config: ModelConfig, n: int = 8, frames: int = 12, seed: int = 0) -> dict:
+    """One motion placed at n random ground offsets; the pelvis x/z path of each is its hint, the
+    add-on's control. Only the hint tells the offsets apart once x_t is pure noise."""
     g = torch.Generator().manual_seed(seed)
-    rng = np.random.default_rng(seed)
-    base = torch.randn(n, 1, config.input_dim, generator=g)
-    drift = torch.randn(n, 1, config.input_dim, generator=g) * torch.linspace(-1, 1, frames)[:, None]
+    pattern = torch.randn(1, 1, config.input_dim, generator=g)
+    motion = (pattern + 0.3 * torch.randn(1, frames, config.input_dim, generator=g)).repeat(n, 1, 1)
+    offset = 2.0 * torch.randn(n, 1, 1, 2, generator=g)
+    pos = motion[..., layout.POSITIONS].reshape(n, frames, 22, 3)
+    pos[..., [0, 2]] += offset
+    motion[..., layout.POSITIONS] = pos.reshape(n, frames, HINT_DIM)
+    hint_mask = torch.zeros(n, frames, HINT_DIM, dtype=torch.bool)
+    hint_mask[..., [0, 2]] = True
     return {
-        "motion": base + drift,
+        "motion": motion,
         "mask": torch.ones(n, frames, dtype=torch.bool),
-        "text": torch.randn(n, config.text_dim, generator=g),
-        "hint_mask": torch.from_numpy(np.stack([random_hint_mask(rng, frames) for _ in range(n)])),
+        "text": torch.randn(1, config.text_dim, generator=g).repeat(n, 1),
+        "hint_mask": hint_mask,
     }
 
 
-def evaluate_hint_error(model, batch, stats) -> float:
-    """Hint error of x̂0 at fixed noise levels and noise (the branch sees the full hint)."""
+def high_noise_hint_error(model, batch, stats, use_hint: bool = True) -> float:
+    """Hint error of x̂0 where x_t carries (almost) nothing: t = 950 and 999, fixed noise.
+    ``use_hint=False`` runs the trained branch on an empty hint (what it does without the hint)."""
     g = torch.Generator().manual_seed(123)
     x0, mask, text, hint_mask = batch["motion"], batch["mask"], batch["text"], batch["hint_mask"]
+    given = hint_mask if use_hint else torch.zeros_like(hint_mask)
     errors = []
     model.eval()
     with torch.no_grad():
-        for t in (50, 300, 600):
-            tt = torch.full((x0.shape[0],), t)
+        for t in (950, 999):
             a = model.schedule.alphas_cumprod[t].float()
             x_t = a.sqrt() * x0 + (1 - a).sqrt() * torch.randn(x0.shape, generator=g)
-            hint = x0[..., layout.POSITIONS] * hint_mask
-            pred = model(x_t, tt, text, mask, hint=hint, hint_mask=hint_mask)
-            errors.append(float(hint_error(pred, hint, hint_mask, stats.std)))
+            tt = torch.full((x0.shape[0],), t)
+            hint = hint_from_motion(x0, given)
+            pred = model(x_t, tt, text, mask, hint=hint, hint_mask=given, gate_hints=False)
+            errors.append(float(hint_error(pred, hint_from_motion(x0, hint_mask), hint_mask, stats.std)))
     return float(np.mean(errors))
 
 
-def test_a_few_stage_three_steps_reduce_the_hint_error():
-    torch.manual_seed(0)
-    config = ModelConfig.tiny(control_branch=True, dropout=0.0)
-    model = FreeMotion(config)
-    randomized(model.generation, scale=0.1)  # stands in for a trained generation module
-    model.init_spatial_from_generation()
-    frozen = {k: v.clone() for k, v in model.state_dict().items() if not k.split(".")[0] in ("spatial", "input_hint_block", "spatial_zero_linear")}
-    stats = Stats()
-    stats.mean[:] = 0.0
-    batch = synthetic_batch(config)
-    before = evaluate_hint_error(model, batch, stats)
-    model.set_stage(3)
-    optim = torch.optim.Adam(model.stage_parameters(3), lr=2e-3)
-    g = torch.Generator().manual_seed(0)
-    for _ in range(STEPS):
-        model.train()
-        loss, terms = model.training_loss(batch, 3, stats, generator=g)
+def train(model, batch, stats, stage: int, steps: int, lr: float, seed: int = 0):
+    model.set_stage(stage)
+    optim = torch.optim.Adam(model.stage_parameters(stage), lr=lr)
+    g = torch.Generator().manual_seed(seed)
+    model.train()
+    for _ in range(steps):
+        loss, terms = model.training_loss(batch, stage, stats, generator=g)
         optim.zero_grad()
         loss.backward()
         optim.step()
+    return terms
+
+
+def test_a_few_stage_three_steps_teach_the_branch_to_meet_the_hint():
+    torch.manual_seed(0)
+    config = ModelConfig.tiny(control_branch=True, dropout=0.0)
+    model = FreeMotion(config)
+    stats, batch = Centimetres(), placed_batch(config)
+    train(model, batch, stats, stage=1, steps=80, lr=3e-3)  # a generation module that knows the motion
+    model.init_spatial_from_generation()
+    frozen = {k: v.clone() for k, v in model.state_dict().items() if k.split(".")[0] not in SPATIAL}
+    before = high_noise_hint_error(model, batch, stats)  # = the model without a hint
+
+    terms = train(model, batch, stats, stage=3, steps=80, lr=1e-2)
     assert set(terms) == {"simple", "vel", "bone", "foot", "hint_m"}
-    after = evaluate_hint_error(model, batch, stats)
-    print(before, after)
-    assert after < 0.6 * before
+    after = high_noise_hint_error(model, batch, stats)
+    without = high_noise_hint_error(model, batch, stats, use_hint=False)
+    assert after < 0.8 * before  # the hinted prediction moved toward the hint
+    assert after < 0.85 * without  # because of the hint, not of better denoising in general
     state = model.state_dict()
-    assert all(torch.equal(state[k], v) for k, v in frozen.items())
+    assert all(torch.equal(state[k], v) for k, v in frozen.items())  # nothing else was trained
 
 
-STEPS = 60
+# --- stage 3 data ------------------------------------------------------------------------------
+
+
+def test_random_hint_masks_follow_the_recipe():
+    rng = np.random.default_rng(0)
+    frames = 20
+    joints, axes, counts = [], [], []
+    for _ in range(1000):
+        m = random_hint_mask(rng, frames)
+        assert m.shape == (frames, HINT_DIM)
+        per_joint = m.reshape(frames, 22, 3).any((0, 2))
+        (joint,) = np.flatnonzero(per_joint)  # exactly one joint
+        assert joint in CONTROL_JOINTS
+        frame_any = m.any(1)
+        assert (m[frame_any] == m[frame_any][0]).all()  # the same coordinates on every controlled frame
+        joints.append(joint)
+        axes.append(tuple(np.flatnonzero(m[frame_any][0]) - 3 * joint))
+        counts.append(int(frame_any.sum()))
+    joints, counts = np.array(joints), np.array(counts)
+    assert 0.4 < (joints == 0).mean() < 0.6 and set(joints) == set(CONTROL_JOINTS)
+    pelvis_axes = [a for a, j in zip(axes, joints) if j == 0]
+    assert 0.35 < np.mean([a == (0, 2) for a in pelvis_axes]) < 0.65
+    assert all(a == (0, 1, 2) for a, j in zip(axes, joints) if j != 0)
+    assert counts.min() == 1 and (counts == frames).mean() > 0.2
+
+
+def walk_cache(frames: int = 40) -> Cache:
+    """One straight synthetic walk, as a cache with a single training clip."""
+    rot = np.tile(np.eye(3), (frames + 1, 22, 1, 1))
+    root = np.stack([np.zeros(frames + 1), np.full(frames + 1, 0.95), np.linspace(0, 1.5, frames + 1)], -1)
+    feats = motion.features_from_positions(motion.forward_kinematics(rot, root, REST_OFFSETS))
+    manifest = {"clips": [{"id": "walk", "split": "train", "start": 0, "frames": frames, "texts": ["walks"]}]}
+    return Cache(feats, motion.Normalizer(feats.mean(0), feats.std(0) + 0.1), manifest)
+
+
+def test_hint_dataset_samples_and_collate():
+    cache = walk_cache()
+    data = HintMotionDataset(cache, "train", seed=0, place_fraction=0.5)
+    samples = [data[0] for _ in range(40)]
+    starts = np.array([motion.positions_from_features(s["motion"][0])[0, [0, 2]] for s in samples])
+    moved = np.linalg.norm(starts, axis=-1) > 1e-6
+    assert 0.2 < moved.mean() < 0.8 and np.linalg.norm(starts, axis=-1).max() <= 2.0 + 1e-6
+    for s in samples:
+        assert s["hint_mask"].shape == (len(s["motion"]), HINT_DIM) and s["hint_mask"].any()
+    data.max_frames = 25
+    short = [data[0], data[0]]
+    batch = collate([samples[0], short[0]], cache.normalizer)
+    assert batch["hint_mask"].shape == (2, 40, HINT_DIM) and batch["hint_mask"].dtype == torch.bool
+    assert not batch["hint_mask"][1, 25:].any() and torch.equal(
+        batch["hint_mask"][1, :25], torch.from_numpy(short[0]["hint_mask"])
+    )
+
+
+# --- generation --------------------------------------------------------------------------------
+
+
+def test_hint_from_a_pelvis_path_leaves_the_height_free():
+    frames = 6
+    targets = torch.tensor([[1.0, 2.0]] * frames)
+    frame_mask = torch.tensor([True, False, True, True, False, True])
+    mean, std = np.arange(262, dtype=np.float32) * 0.01, np.full(262, 0.5, np.float32)
+    hint, mask = hint_from_signal(ControlSignal(targets, frame_mask), mean, std)
+    assert hint.shape == mask.shape == (frames, HINT_DIM)
+    assert torch.equal(mask.any(1), frame_mask) and set(torch.nonzero(mask)[:, 1].tolist()) == {0, 2}
+    assert torch.allclose(hint[0, [0, 2]], torch.tensor([(1.0 - 0.0) / 0.5, (2.0 - 0.02) / 0.5]))
+    assert hint[~mask].abs().sum() == 0
+    # In metres the hint reads back as the path.
+    pred = torch.zeros(frames, 262)
+    pred[:, :HINT_DIM] = hint
+    assert float(hint_error(pred, hint, mask, std)) == 0.0
+
+
+def _checkpoint(tmp_path, name: str, branch: bool):
+    torch.manual_seed(0)
+    model = FreeMotion(ModelConfig.tiny(text_dim=384, control_branch=branch))
+    with torch.no_grad():  # zero-initialised layers get weight, so the branch acts on the output
+        for p in model.parameters():
+            if p.abs().sum() == 0:
+                p.normal_(0, 0.02)
+    norm = motion.Normalizer(np.zeros(262, np.float32), np.ones(262, np.float32))
+    path = tmp_path / name
+    save_checkpoint(path, model, norm, MODEL_ID, {"stage": 3 if branch else 2})
+    return path.with_suffix(".safetensors")
+
+
+@pytest.fixture(scope="module")
+def checkpoints(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("ckpt")
+    return _checkpoint(folder, "branch", True), _checkpoint(folder, "plain", False)
+
+
+def scene(path_for=None, frames=30, **settings):
+    people = [PersonSpec(f"a person walks {k}", frames) for k in range(2)]
+    if path_for is not None:
+        people[path_for].path = np.stack([np.linspace(0, 2, frames), np.linspace(1, 0, frames)], -1)
+    return SceneRequest(people, "", SamplerSettings(steps=4, **settings))
+
+
+def test_implicit_control_steers_only_its_person(checkpoints):
+    branch, _ = checkpoints
+    implicit = {"explicit_control": False, "implicit_control": True}
+    free = generate.generate_scene(scene(None, **implicit), branch)
+    second = generate.generate_scene(scene(1, **implicit), branch)
+    assert np.array_equal(free[0].positions, second[0].positions)  # person 1 untouched
+    assert not np.allclose(free[1].positions, second[1].positions, atol=1e-4)  # person 2 steered
+    first = generate.generate_scene(scene(0, **implicit), branch)
+    assert not np.allclose(free[0].positions, first[0].positions, atol=1e-4)
+    # Switched off, the branch is not used at all.
+    off = generate.generate_scene(scene(1, explicit_control=False, implicit_control=False), branch)
+    assert all(np.array_equal(a.positions, b.positions) for a, b in zip(free, off, strict=True))
+
+
+def test_implicit_control_without_a_branch_is_ignored(checkpoints):
+    _, plain = checkpoints
+    free = generate.generate_scene(scene(None, explicit_control=False), plain)
+    asked = generate.generate_scene(scene(1, explicit_control=False, implicit_control=True), plain)
+    assert all(np.array_equal(a.positions, b.positions) for a, b in zip(free, asked, strict=True))
+
+
+def test_explicit_and_implicit_control_together(checkpoints):
+    branch, _ = checkpoints
+    req = scene(1, explicit_control=True, implicit_control=True)
+    out = generate.generate_scene(req, branch)
+    err = np.linalg.norm(out[1].positions[:, 0, [0, 2]] - req.people[1].path, axis=-1).mean()
+    assert err < 0.05
+    assert np.array_equal(out[0].positions, generate.generate_scene(scene(None), branch)[0].positions)

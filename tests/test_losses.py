@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from core.model.losses import interaction_losses, joints, mix_reduce, target_losses
-from core.skeleton import rest_positions
+from core.skeleton import rest_pelvis_height, rest_positions
 
 T = 10
 ALL = torch.ones(1, dtype=torch.bool)  # t <= t_bar for the one sample
@@ -60,7 +60,7 @@ def pair():
 def test_joints_denormalise_positions():
     j = joints(person(offset=(1.0, 0.0, 2.0)), STATS)
     assert j.shape == (1, T, 22, 3)
-    assert torch.allclose(j[0, 0, 0], torch.tensor([1.0, 0.92, 2.0]), atol=1e-5)
+    assert torch.allclose(j[0, 0, 0], torch.tensor([1.0, rest_pelvis_height(), 2.0]), atol=1e-5)
 
 
 def test_all_terms_vanish_when_the_prediction_is_the_truth(pair):

@@ -103,7 +103,7 @@ class FreeMotion(nn.Module):
         """(total, terms) of one batch; see ``diffusion.training_loss``."""
         return training_loss(self, self.schedule, batch, stage, normalizer, generator)
 
-    # --- the two training stages -------------------------------------------------------------
+    # --- the training stages -----------------------------------------------------------------
 
     @torch.no_grad()
     def init_interaction_from_generation(self) -> None:
