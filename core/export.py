@@ -1,5 +1,10 @@
-"""``python -m core.export RUN_CHECKPOINT``: copy a trained checkpoint into core/weights as the
-embedded default, stored in float16 (half the size; weights are cast back to float32 on load)."""
+"""``python -m core.export RUN_CHECKPOINT [--control-from STAGE3]``: make the embedded default.
+
+Copies a trained checkpoint into core/weights, stored in float16 (half the size; weights are cast
+back to float32 on load). Stage 2 and stage 3 both start from stage 1 and keep its generation
+module frozen, so they can be trained side by side and merged here: ``--control-from`` adds the
+stage-3 control branch to a stage-2 model, after checking both share one generation module.
+"""
 
 from __future__ import annotations
 
@@ -7,19 +12,41 @@ import argparse
 import sys
 from pathlib import Path
 
+import torch
+
 from .generate import DEFAULT_NAME, WEIGHTS
 from .model.checkpoint import load_checkpoint, save_checkpoint
+from .model.freemotion import SPATIAL_MODULES
+
+
+def merge_control(base, control):
+    """``base`` (stage 2) plus ``control``'s branch (stage 3) as one model."""
+    gen_a, gen_b = base.model.generation.state_dict(), control.model.generation.state_dict()
+    differ = [k for k in gen_a if not torch.equal(gen_a[k], gen_b[k])]
+    if differ:
+        raise SystemExit(f"the checkpoints have different generation modules ({len(differ)} tensors differ)")
+    model = base.model.with_control_branch()
+    branch = {k: v for k, v in control.model.state_dict().items() if k.split(".")[0] in SPATIAL_MODULES}
+    missing, unexpected = model.load_state_dict(branch, strict=False)
+    assert not unexpected and not any(k.split(".")[0] in SPATIAL_MODULES for k in missing)
+    return model.eval()
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m core.export", description=__doc__)
     p.add_argument("checkpoint", type=Path)
+    p.add_argument("--control-from", type=Path, help="a stage-3 checkpoint whose control branch to add")
     p.add_argument("--out", type=Path, default=WEIGHTS / DEFAULT_NAME)
     p.add_argument("--full", action="store_true", help="keep float32")
     args = p.parse_args(argv)
     ckpt = load_checkpoint(args.checkpoint)
-    meta = {**ckpt.metadata, "exported_from": str(args.checkpoint)}
-    weights, config = save_checkpoint(args.out, ckpt.model, ckpt, ckpt.text_encoder, meta, half=not args.full)
+    model, meta = ckpt.model, {**ckpt.metadata, "exported_from": str(args.checkpoint)}
+    if args.control_from:
+        control = load_checkpoint(args.control_from)
+        model = merge_control(ckpt, control)
+        meta["control_branch"] = {k: control.metadata.get(k) for k in ("stage", "steps", "train_seconds")}
+        meta["control_from"] = str(args.control_from)
+    weights, config = save_checkpoint(args.out, model, ckpt, ckpt.text_encoder, meta, half=not args.full)
     print(f"wrote {weights} ({weights.stat().st_size / 1e6:.1f} MB) and {config}")
     return 0
 
