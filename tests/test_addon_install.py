@@ -42,9 +42,11 @@ def test_zip_holds_one_package_with_core_inside(extension_zip):
     weights = {
         p.relative_to(REPO).as_posix()
         for p in (REPO / "core" / "weights").rglob("*")
-        if p.is_file() and not p.name.startswith(".")
+        if p.is_file() and not p.name.startswith(".") and not p.name.lower().startswith("evaluator")
     }
     assert weights <= names
+    assert "core/weights/freemotion_default.safetensors" in names
+    assert not any(n.startswith("core/weights/evaluator") for n in names)  # evaluation only
     assert not any("__pycache__" in n or n.endswith(".pyc") or "/tests/" in n for n in names)
     assert not any(n.startswith(("freemotion_blender/", "core/core/")) for n in names)
     assert "addon_manifest.toml" not in names
