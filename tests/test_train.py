@@ -1,0 +1,75 @@
+"""The training loop on a tiny cache: stages 1 and 2, checkpoints, resume, and two-process training."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from core import train
+from core.data import build, sources
+from core.model.checkpoint import load_checkpoint
+from tests.test_data import write_walk
+
+TINY = ["--layers", "2", "--latent-dim", "32", "--heads", "2", "--ff", "64", "--threads", "1"]
+FAST = ["--batch-size", "2", "--min-frames", "20", "--max-frames", "30", "--log-every", "1", "--warmup", "2"]
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("bvh")
+    for i in range(3):
+        write_walk(folder / f"walk_{i}.bvh", seed=i, heading=0.4 * i)
+    lead, follow = write_walk(folder / "a.bvh", seed=7), write_walk(folder / "b.bvh", seed=8)
+    raws = [r for r in sources.folder_source(folder, "test") if r.clip_id.startswith("user_walk")]
+    raws.append(
+        sources.RawClip("pair", "user", lead, ["a person walks"], "test", partner=follow,
+                        partner_texts=["a person walks beside them"], interaction_texts=["two people walk"])
+    )  # fmt: skip
+    out = tmp_path_factory.mktemp("cache")
+    manifest = build.build(raws, out, workers=1, synthetic_pairs=0)
+    for c in manifest["clips"]:  # a tiny set: train on everything
+        c["split"] = "train"
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    return out
+
+
+def test_stage_one_then_two_and_resume(cache, tmp_path):
+    s1 = tmp_path / "s1"
+    train.main(["--stage", "1", "--cache", str(cache), "--out", str(s1), "--steps", "3", *TINY, *FAST])
+    ckpt = load_checkpoint(s1 / "last.safetensors")
+    assert ckpt.metadata["steps"] == 3 and ckpt.metadata["stage"] == 1
+    assert (s1 / "train.log").read_text().count("stage 1 step") == 3
+    # Resume continues from the saved step instead of starting again.
+    train.main(
+        ["--stage", "1", "--cache", str(cache), "--out", str(s1), "--steps", "5", "--resume", *TINY, *FAST]
+    )
+    assert load_checkpoint(s1 / "last.safetensors").metadata["steps"] == 5
+    assert "stage 1 step 4/5" in (s1 / "train.log").read_text()
+
+    s2 = tmp_path / "s2"
+    args = ["--stage", "2", "--cache", str(cache), "--out", str(s2), "--init", str(s1 / "last.safetensors")]
+    train.main([*args, "--steps", "2", "--threads", "1", *FAST])
+    stage2 = load_checkpoint(s2 / "last.safetensors")
+    assert stage2.metadata["stage"] == 2
+    # Stage 2 leaves the generation module exactly as stage 1 trained it.
+    gen1 = load_checkpoint(s1 / "last.safetensors").model.generation.state_dict()
+    for k, v in stage2.model.generation.state_dict().items():
+        assert (v == gen1[k]).all(), k
+
+
+@pytest.mark.slow
+def test_two_processes_train_together(cache, tmp_path):
+    torchrun = shutil.which("torchrun", path=str(Path(sys.executable).parent))
+    if torchrun is None:
+        pytest.skip("torchrun not installed beside this Python")
+    out = tmp_path / "ddp"
+    cmd = [torchrun, "--nproc_per_node", "2", "-m", "core.train", "--stage", "1", "--cache", str(cache)]
+    cmd += ["--out", str(out), "--steps", "2", *TINY, *FAST]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=train.REPO)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert load_checkpoint(out / "last.safetensors").metadata["steps"] == 2
