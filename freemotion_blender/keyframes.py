@@ -90,19 +90,22 @@ def quaternion_to_euler(q: np.ndarray, order: str) -> np.ndarray:
     b = np.arcsin(np.clip(-sign * R[:, k, i], -1.0, 1.0))
     a = np.arctan2(sign * R[:, k, j], R[:, k, k])
     c = np.arctan2(sign * R[:, j, i], R[:, i, i])
-    first = np.stack([a, b, c], -1)
-    second = np.stack([a + np.pi, np.pi - b, c + np.pi], -1)
-    out = np.empty_like(first)
-    previous = np.zeros(3)
-    two_pi = 2 * np.pi
-    for t in range(first.shape[0]):
+    # Pick, frame by frame, the solution (and 2 pi wraps) nearest the previous frame's angles
+    # (plain floats: this loop is the writer's hot spot on Euler rigs).
+    out = np.empty((len(a), 3))
+    pa = pb = pc = 0.0
+    two_pi = 2 * math.pi
+    for t, (a0, b0, c0) in enumerate(zip(a.tolist(), b.tolist(), c.tolist())):
         best = None
-        for cand in (first[t], second[t]):
-            cand = cand + two_pi * np.round((previous - cand) / two_pi)
-            dist = float(np.abs(cand - previous).sum())
+        for x, y, z in ((a0, b0, c0), (a0 + math.pi, math.pi - b0, c0 + math.pi)):
+            x += two_pi * round((pa - x) / two_pi)
+            y += two_pi * round((pb - y) / two_pi)
+            z += two_pi * round((pc - z) / two_pi)
+            dist = abs(x - pa) + abs(y - pb) + abs(z - pc)
             if best is None or dist < best[0]:
-                best = (dist, cand)
-        out[t] = previous = best[1]
+                best = (dist, x, y, z)
+        _, pa, pb, pc = best
+        out[t] = pa, pb, pc
     # Back from (a about i, b about j, c about k) to Blender's (x, y, z) slots.
     euler = np.empty_like(out)
     euler[:, i], euler[:, j], euler[:, k] = out[:, 0], out[:, 1], out[:, 2]

@@ -245,11 +245,13 @@ def plant_positions(
     and the leg re-solved by two-bone IK (hip fixed, bone lengths and bend plane kept)."""
     P = np.array(positions, dtype=np.float64, copy=True)
     F = P.shape[0]
-    contacts = np.asarray(contacts, dtype=np.float64)
+    contacts = np.asarray(contacts, dtype=np.float64)[:F]
+    if contacts.shape[0] < F:  # a contact track one frame short (features drop the last frame)
+        contacts = np.concatenate([contacts, np.zeros((F - contacts.shape[0], contacts.shape[1]))])
     across = P[:, J["right_hip"]] - P[:, J["left_hip"]]
     forward = rotations.normalize(np.cross(np.array([0.0, 1.0, 0.0]), across))
     for (hip, knee, ankle, toe), channel in zip(LEGS, ANKLE_CONTACT_CHANNELS, strict=True):
-        down = contacts[:F, channel] > CONTACT_THRESHOLD
+        down = contacts[:, channel] > CONTACT_THRESHOLD
         weight = np.zeros(F)
         target = P[:, ankle, [0, 2]].copy()
         t = 0
