@@ -384,7 +384,7 @@ class FREEMOTION_AP_preferences(bpy.types.AddonPreferences):
                 icon="IMPORT",
             )
             row.operator(FREEMOTION_OT_check_dependencies.bl_idname, icon="FILE_REFRESH")
-        box.label(text=f"Installs {TORCH_REQUIREMENT} with pip from its configured package index", icon="INFO")
+        box.label(text=f"Installs {TORCH_REQUIREMENT} with pip from its configured index", icon="INFO")
         if _queue is not None:
             log = box.box()
             if installing:

@@ -48,10 +48,8 @@ LEGS = (
     (J["left_hip"], J["left_knee"], J["left_ankle"], J["left_foot"]),
     (J["right_hip"], J["right_knee"], J["right_ankle"], J["right_foot"]),
 )
-ANKLE_CONTACT_CHANNELS = (
-    0,
-    2,
-)  # core.skeleton.FOOT_JOINTS order: left ankle, left toe, right ankle, right toe
+# Contact channels follow core.skeleton.FOOT_JOINTS: left ankle, left toe, right ankle, right toe.
+ANKLE_CONTACT_CHANNELS = (0, 2)
 PLANT_BLEND_FRAMES = 4
 CONTACT_THRESHOLD = 0.5
 
@@ -175,56 +173,20 @@ def _branch(children: list[int]) -> tuple[int, int, int] | None:
 
 def _matrix_to_quaternion(m: np.ndarray) -> np.ndarray:
     """Rotation matrices [..., 3, 3] -> unit quaternions [..., 4] (w, x, y, z), w >= 0."""
-    m = np.asarray(m, dtype=np.float64)
-    trace = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]
-    candidates = np.stack(
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = np.moveaxis(
+        np.asarray(m, dtype=np.float64), (-2, -1), (0, 1)
+    )
+    # Row k is 4 q_k (w, x, y, z); the row with the largest diagonal entry is best conditioned.
+    rows = np.array(
         [
-            np.stack(
-                [
-                    1 + trace,
-                    m[..., 2, 1] - m[..., 1, 2],
-                    m[..., 0, 2] - m[..., 2, 0],
-                    m[..., 1, 0] - m[..., 0, 1],
-                ],
-                -1,
-            ),
-            np.stack(
-                [
-                    m[..., 2, 1] - m[..., 1, 2],
-                    1 + 2 * m[..., 0, 0] - trace,
-                    m[..., 0, 1] + m[..., 1, 0],
-                    m[..., 0, 2] + m[..., 2, 0],
-                ],
-                -1,
-            ),
-            np.stack(
-                [
-                    m[..., 0, 2] - m[..., 2, 0],
-                    m[..., 0, 1] + m[..., 1, 0],
-                    1 + 2 * m[..., 1, 1] - trace,
-                    m[..., 1, 2] + m[..., 2, 1],
-                ],
-                -1,
-            ),
-            np.stack(
-                [
-                    m[..., 1, 0] - m[..., 0, 1],
-                    m[..., 0, 2] + m[..., 2, 0],
-                    m[..., 1, 2] + m[..., 2, 1],
-                    1 + 2 * m[..., 2, 2] - trace,
-                ],
-                -1,
-            ),
-        ],
-        axis=-2,
+            [1 + m00 + m11 + m22, m21 - m12, m02 - m20, m10 - m01],
+            [m21 - m12, 1 + m00 - m11 - m22, m01 + m10, m02 + m20],
+            [m02 - m20, m01 + m10, 1 - m00 + m11 - m22, m12 + m21],
+            [m10 - m01, m02 + m20, m12 + m21, 1 - m00 - m11 + m22],
+        ]
     )
-    # Each row is 4·q·q_k for one k; the row with the largest diagonal term is best conditioned.
-    diag = np.stack(
-        [1 + trace, 1 + 2 * m[..., 0, 0] - trace, 1 + 2 * m[..., 1, 1] - trace, 1 + 2 * m[..., 2, 2] - trace],
-        -1,
-    )
-    best = np.argmax(diag, axis=-1)
-    q = np.take_along_axis(candidates, best[..., None, None], axis=-2)[..., 0, :]
+    best = np.argmax(np.stack([rows[k, k] for k in range(4)]), axis=0)
+    q = np.moveaxis(np.take_along_axis(rows, best[None, None], axis=0)[0], 0, -1)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     return q * np.where(q[..., :1] < 0, -1.0, 1.0)
 
@@ -295,6 +257,24 @@ def plant_positions(
     return P
 
 
+def _check_hierarchy(rest: RestPose, mapped: dict[int, int]) -> None:
+    """BoneMapError unless every mapped bone lies below the bone of its nearest mapped joint above
+    (or below a constrained bone, which may follow it): the solver composes rotations down the
+    canonical hierarchy, so the rig's must agree."""
+    for j, b in mapped.items():
+        parent = _mapped_parent(j, mapped)
+        if parent < 0:
+            continue
+        p = rest.parents[b]
+        while p >= 0 and p != mapped[parent] and not rest.constrained[p]:
+            p = rest.parents[p]  # a constrained bone on the way may follow the parent (Rigify's ORG-)
+        if p < 0:
+            raise bone_maps.BoneMapError(
+                f"bone '{rest.names[b]}' ({JOINT_NAMES[j]}) is not a child of '{rest.names[mapped[parent]]}' "
+                f"({JOINT_NAMES[parent]}) in the rig; check the bone map"
+            )
+
+
 def solve_rest(
     rest: RestPose,
     motion,
@@ -309,6 +289,7 @@ def solve_rest(
     offsets = np.asarray(motion.offsets, dtype=np.float64)
     F = positions.shape[0]
     mapped = {J[j]: rest.index(b) for j, b in bone_map.bones.items()}
+    _check_hierarchy(rest, mapped)
 
     world_rot, _ = _polar_rotation(rest.world[:3, :3])
     heads_w = rest.heads @ rest.world[:3, :3].T + rest.world[:3, 3]

@@ -70,7 +70,7 @@ def test_manifest_passes_blenders_validator(extension_zip):
 def test_manifest_permissions_have_reasons():
     manifest = tomllib.loads((REPO / "addon_manifest.toml").read_text())
     assert manifest["schema_version"] == "1.0.0" and manifest["id"] == "freemotion"
-    assert manifest["license"] == ["SPDX:GPL-3.0-or-later"] and manifest["blender_version_min"] == "4.2.0"
+    assert manifest["license"] == ["SPDX:GPL-3.0-or-later"] and manifest["blender_version_min"] == "4.4.0"
     assert set(manifest["permissions"]) == {"files", "network"}
     assert all(0 < len(reason) <= 64 for reason in manifest["permissions"].values())
 

@@ -273,6 +273,11 @@ def test_custom_map_naming_absent_bones_is_refused():
     custom = bone_maps.from_dict({**bone_maps.OWN.bones, "head": "skull"})
     with pytest.raises(bone_maps.BoneMapError, match="skull"):
         retarget.solve(obj, motion, custom)
+    crossed = bone_maps.from_dict(
+        {**bone_maps.OWN.bones, "left_elbow": "right_elbow", "right_elbow": "left_elbow"}
+    )
+    with pytest.raises(bone_maps.BoneMapError, match="not a child of"):
+        retarget.solve(obj, motion, crossed)
 
 
 def test_custom_map_may_skip_joints():

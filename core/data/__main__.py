@@ -35,9 +35,7 @@ def print_statistics(manifest: dict) -> None:
     for source, splits in stats.items():
         for split, row in splits.items():
             if "pairs" in row:
-                print(
-                    f"{source:<16}{split:<7}{row['pairs']:>7}  pairs composed from real clips"
-                )
+                print(f"{source:<16}{split:<7}{row['pairs']:>7}  pairs composed from real clips")
             else:
                 print(f"{source:<16}{split:<7}{row['clips']:>7}{row['frames']:>10}{row['minutes']:>9.1f}")
     if manifest.get("failures"):
