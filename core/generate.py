@@ -8,6 +8,7 @@ the world by person 1's placement.
 
 from __future__ import annotations
 
+import re
 import threading
 from pathlib import Path
 
@@ -15,6 +16,7 @@ import numpy as np
 import torch
 
 from . import layout, motion
+from .data.captions import mirror_text
 from .model.checkpoint import Checkpoint, load_checkpoint
 from .model.control import ControlSignal, explicit_guidance
 from .model.implicit import hint_from_signal
@@ -43,6 +45,21 @@ MAX_FRAMES = int(MAX_SECONDS * layout.FPS)
 
 def default_checkpoint() -> Path:
     return WEIGHTS / f"{DEFAULT_NAME}.safetensors"
+
+
+_SIDE = re.compile(r"\b(left|right)", re.IGNORECASE)
+
+
+def leads_with_left(text: str) -> bool:
+    """Whether the first side a prompt names is "left".
+
+    Handedness canonicalisation: the training data is mirror-augmented, so the mirror image of a
+    sample for the mirrored prompt is an equally good sample for the prompt itself. A small text
+    encoder separates "left" from "right" poorly, so prompts that lead with "left" are generated as
+    their mirror image (prompt, conditions and path mirrored) and mirrored back.
+    """
+    m = _SIDE.search(text)
+    return bool(m) and m.group(1).lower() == "left"
 
 
 def validate(request: SceneRequest) -> None:
@@ -171,9 +188,18 @@ class Generator:
                         torch.tensor(local[:, [0, 2]], dtype=torch.float32), torch.from_numpy(ok)
                     )
                 seed = spec.seed if spec.seed is not None else s.seed + 7919 * k
+                text, interaction, conditions = spec.text, request.interaction_text, generated
+                flip = s.mirror_left_prompts and leads_with_left(f"{text} {interaction}")
+                if flip:  # generate the mirror image of the request, then mirror the result back
+                    text, interaction = mirror_text(text), mirror_text(interaction)
+                    conditions = [motion.mirror_features(c) for c in generated]
+                    if signal is not None:
+                        signal.targets = signal.targets * torch.tensor([-1.0, 1.0])
                 feats = self._sample_person(
-                    spec, self._text(spec.text, request.interaction_text), generated, s, seed, signal, on_step
+                    spec, self._text(text, interaction), conditions, s, seed, signal, on_step
                 )
+                if flip:
+                    feats = motion.mirror_features(feats)
                 if k > 0 and spec.placement is not None:
                     feats = self._place(feats, spec.placement, R_world, t_world)
                 generated.append(feats)

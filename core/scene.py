@@ -66,6 +66,7 @@ class SamplerSettings:
     explicit_control: bool = True  # gradient steps toward path targets inside every DDIM step
     implicit_control: bool = True  # the trained control branch, where the checkpoint has one
     control_strength: float = 1.0
+    mirror_left_prompts: bool = True  # see core.generate.leads_with_left
 
 
 @dataclass

@@ -58,3 +58,18 @@ def test_controls_for_person_two_do_not_move_person_one(generator):
     b = generator.generate(req)
     assert np.array_equal(a[0].positions, b[0].positions)
     assert not np.allclose(a[1].positions, b[1].positions)
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_the_named_hand_is_the_one_that_waves(generator, side):
+    from core.skeleton import JOINT_INDEX
+
+    (p,) = generator.generate(scene(f"a person waves with the {side} hand", frames=90, steps=15))
+    up = {
+        s: (
+            p.positions[:, JOINT_INDEX[f"{s}_wrist"], 1] > p.positions[:, JOINT_INDEX[f"{s}_shoulder"], 1]
+        ).mean()
+        for s in ("left", "right")
+    }
+    other = "left" if side == "right" else "right"
+    assert up[side] > 0.3 and up[side] > up[other]

@@ -140,3 +140,20 @@ def test_a_checkpoint_of_another_architecture_is_refused(tmp_path, tiny_checkpoi
     (tmp_path / "other.json").write_text(tiny_checkpoint.with_suffix(".json").read_text())
     with pytest.raises(CheckpointMismatch):
         generate.Generator(path.with_suffix(".safetensors"))
+
+
+def test_prompts_leading_with_left_are_generated_as_mirror_images(tiny_checkpoint):
+    assert generate.leads_with_left("a person waves the left hand, then the right")
+    assert not generate.leads_with_left("a person turns right, then left")
+    assert not generate.leads_with_left("a person claps")
+    left = generate.generate_scene(
+        SceneRequest([PersonSpec("waves with the left hand", 30)]), tiny_checkpoint
+    )
+    right = generate.generate_scene(
+        SceneRequest([PersonSpec("waves with the right hand", 30)]), tiny_checkpoint
+    )
+    assert np.allclose(left[0].positions, motion.mirror_positions(right[0].positions), atol=1e-5)
+    off = SceneRequest(
+        [PersonSpec("waves with the left hand", 30)], settings=SamplerSettings(mirror_left_prompts=False)
+    )
+    assert not np.allclose(generate.generate_scene(off, tiny_checkpoint)[0].positions, left[0].positions)
