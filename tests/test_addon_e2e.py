@@ -293,3 +293,52 @@ def test_default_checkpoint_end_to_end(extension_zip, tmp_path):
         *("--bvh-dir", str(tmp_path / "bvh")),
     )
     _check_cli_outputs(tmp_path, proc, characters=3, seconds=3.0)
+
+
+FOLLOW_CURVE = """
+import numpy as np
+scene = bpy.context.scene
+scene.render.fps = 24
+fm = scene.freemotion
+curve = bpy.data.curves.new("Path", 'CURVE')
+spline = curve.splines.new('POLY')
+spline.points.add(2)
+for i, co in enumerate([(0.0, 0.0, 0.0), (1.2, -0.4, 0.0), (2.0, -1.4, 0.0)]):
+    spline.points[i].co = (*co, 1.0)
+path = bpy.data.objects.new("Path", curve)
+scene.collection.objects.link(path)
+bpy.ops.freemotion.character_add()
+bpy.ops.freemotion.character_add()
+first, second = fm.characters
+first.prompt, first.path, first.seconds, first.start_frame = "a person walks forward", path, 3.0, 1
+second.prompt, second.seconds, second.start_frame = "a person waves at them", 3.0, 1
+fm.sampler.steps = 12
+assert bpy.ops.freemotion.generate('EXEC_DEFAULT') == {'FINISHED'}
+rigs = [c.target for c in fm.characters]
+RESULT["ranges"] = [list(r.animation_data.action.frame_range) for r in rigs]
+# Where the curve says the pelvis should be, by arc length, at each scene frame.
+pts = np.array([[p.co[0], p.co[1]] for p in spline.points])
+seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+cum = np.concatenate([[0.0], np.cumsum(seg)])
+frames = int(3.0 * 30)
+errors = []
+for f in range(1, 73):
+    scene.frame_set(f)
+    model_frame = (f - 1) / 24 * 30
+    s = cum[-1] * min(model_frame / (frames - 1), 1.0)
+    i = min(np.searchsorted(cum, s, side="right") - 1, len(seg) - 1)
+    target = pts[i] + (pts[i + 1] - pts[i]) * (s - cum[i]) / seg[i]
+    head = rigs[0].matrix_world @ rigs[0].pose.bones["pelvis"].head
+    errors.append(float(np.linalg.norm(np.array(head[:2]) - target)))
+RESULT["errors"] = errors
+"""
+
+
+@pytest.mark.slow
+def test_default_model_character_follows_its_curve(extension_zip, tmp_path):
+    body = f"ZIP = {str(extension_zip)!r}\ninstall(ZIP)\n"
+    r = run_bpy(body + FOLLOW_CURVE, tmp_path)
+    assert r["ranges"] == [[1.0, 72.0], [1.0, 72.0]]  # 3 s at 24 fps on both rigs
+    errors = np.array(r["errors"])
+    print(f"\npelvis vs curve (cm): mean {100 * errors.mean():.2f}, max {100 * errors.max():.2f}")
+    assert errors.mean() < 0.05 and errors.max() < 0.15
