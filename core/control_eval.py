@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from . import layout, metrics, motion
-from .evaluate import aggregate, features_of, retrieval_metrics, select, sha256, shown
+from .evaluate import aggregate, cell, features_of, retrieval_metrics, select, sha256, shown
 
 REPO = Path(__file__).resolve().parents[1]
 MIN_GEN_FRAMES, MAX_CLIP_FRAMES = 30, layout.MAX_FRAMES - 1  # what generate() accepts; 10 s crops
@@ -418,14 +418,6 @@ def pair_replication(rep_seed: int, pair: Pair, runner: Runner, settings: list[s
 # --- the report ------------------------------------------------------------------------------------------
 
 
-def cell(stat: dict | None, digits: int = 3) -> str:
-    if stat is None:
-        return "–"
-    if stat["n"] > 1:
-        return f"{stat['mean']:.{digits}f} ± {stat['ci']:.{digits}f}"
-    return f"{stat['mean']:.{digits}f}"
-
-
 def table(rows: dict[str, dict[str, dict]], columns: list[tuple[str, str, int]]) -> str:
     """Markdown: one line per row name, ``columns`` as (metric key, header, digits); '–' if absent."""
     lines = ["| Setting | " + " | ".join(h for _, h, _ in columns) + " |", "|---|" + "---|" * len(columns)]
@@ -688,8 +680,9 @@ def run(args, log=None) -> dict:
     import torch
 
     from .data.dataset import Cache
-    from .evaluator import git_commit, load_evaluators, weight_paths
+    from .evaluator import load_evaluators, weight_paths
     from .generate import Generator
+    from .provenance import git_commit
 
     log = log or (lambda s: print(s, file=sys.stderr, flush=True))
     torch.set_num_threads(max(1, args.threads))

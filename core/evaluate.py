@@ -35,7 +35,8 @@ from pathlib import Path
 import numpy as np
 
 from . import layout, metrics, motion
-from .evaluator import Sample, SampleSource, git_commit, load_evaluators, weight_paths
+from .evaluator import Sample, SampleSource, load_evaluators, weight_paths
+from .provenance import git_commit
 
 REPO = Path(__file__).resolve().parents[1]
 PROTOCOL_BATCH = metrics.EVAL_BATCH_SIZE  # 96
@@ -136,7 +137,7 @@ def aggregate(replications: list[dict[str, float]]) -> dict[str, dict[str, float
     return out
 
 
-def _cell(stat: dict | None, digits: int = 3) -> str:
+def cell(stat: dict | None, digits: int = 3) -> str:
     if stat is None:
         return "–"
     if stat["n"] > 1:
@@ -151,7 +152,7 @@ def markdown_table(rows: dict[str, dict[str, dict]], columns: list[tuple[str, st
     rule = "|---|" + "---|" * len(columns)
     lines = [head, rule]
     for name, stats in rows.items():
-        lines.append(f"| {name} | " + " | ".join(_cell(stats.get(k)) for k, _ in columns) + " |")
+        lines.append(f"| {name} | " + " | ".join(cell(stats.get(k)) for k, _ in columns) + " |")
     return "\n".join(lines)
 
 

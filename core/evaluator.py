@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import subprocess
 import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -43,6 +42,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from . import layout, motion
+from .provenance import git_commit
 
 FORMAT = "freemotion-evaluator"
 VERSION = 1
@@ -592,16 +592,6 @@ def held_out_accuracy(
 
 
 # --- training ---------------------------------------------------------------------------------------------
-
-
-def git_commit() -> str:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, timeout=5
-        )
-        return out.stdout.strip() or "unknown"
-    except OSError:
-        return "unknown"
 
 
 def lr_at(step: int, total: int, base: float, warmup: int) -> float:

@@ -16,7 +16,6 @@ import copy
 import json
 import math
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -31,18 +30,9 @@ from .data.hints import HintMotionDataset
 from .model.checkpoint import load_checkpoint, save_checkpoint
 from .model.config import ModelConfig
 from .model.freemotion import FreeMotion
+from .provenance import git_commit
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-def git_commit() -> str:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, timeout=5
-        )
-        return out.stdout.strip() or "unknown"
-    except OSError:
-        return "unknown"
 
 
 def embed(encoder, texts: list[str], device) -> torch.Tensor:
