@@ -13,6 +13,32 @@ SHARED_DATA = Path(os.environ.get("FREEMOTION_DATA", REPO.parent / "shared" / "d
 
 
 @pytest.fixture(scope="session")
+def tiny_checkpoint(tmp_path_factory) -> Path:
+    """A small random FreeMotion checkpoint in the real file format (weights + config), with some
+    weight in the zero-initialised output layers so samples are not all zeros."""
+    import numpy as np
+    import torch
+
+    from core import motion
+    from core.model.checkpoint import save_checkpoint
+    from core.model.config import ModelConfig
+    from core.model.freemotion import FreeMotion
+    from core.text import MODEL_ID
+
+    torch.manual_seed(0)
+    model = FreeMotion(ModelConfig.tiny(text_dim=384))
+    with torch.no_grad():
+        for p in model.parameters():
+            if p.abs().sum() == 0:
+                p.normal_(0, 0.02)
+    norm = motion.Normalizer(np.zeros(262, np.float32), np.ones(262, np.float32))
+    weights, _config = save_checkpoint(
+        tmp_path_factory.mktemp("ckpt") / "tiny", model, norm, MODEL_ID, {"stage": 2}
+    )
+    return weights
+
+
+@pytest.fixture(scope="session")
 def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.skip(f"real data not found at {SHARED_DATA}")

@@ -24,28 +24,6 @@ def extension_zip(tmp_path_factory):
     return build_zip(tmp_path_factory.mktemp("dist"))
 
 
-@pytest.fixture(scope="module")
-def tiny_checkpoint(tmp_path_factory):
-    """A small random FreeMotion checkpoint in the real file format (weights + config)."""
-    torch = pytest.importorskip("torch")
-    from core import motion
-    from core.model.checkpoint import save_checkpoint
-    from core.model.config import ModelConfig
-    from core.model.freemotion import FreeMotion
-    from core.text import MODEL_ID
-
-    torch.manual_seed(0)
-    model = FreeMotion(ModelConfig.tiny(text_dim=384))
-    with torch.no_grad():  # give zero-initialised output layers some weight: samples are not all zeros
-        for p in model.parameters():
-            if p.abs().sum() == 0:
-                p.normal_(0, 0.02)
-    norm = motion.Normalizer(np.zeros(262, np.float32), np.ones(262, np.float32))
-    path = tmp_path_factory.mktemp("ckpt") / "tiny"
-    weights, _config = save_checkpoint(path, model, norm, MODEL_ID, {"stage": 2})
-    return weights
-
-
 SCENE = """
 import math
 rig = sys.modules[EXTENSION_MODULE + ".rig"]

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from core import generate, motion
 from core.model.checkpoint import save_checkpoint
@@ -20,21 +19,6 @@ from core.scene import (
     SceneRequest,
 )
 from core.text import MODEL_ID
-
-
-@pytest.fixture(scope="module")
-def tiny_checkpoint(tmp_path_factory):
-    torch.manual_seed(0)
-    model = FreeMotion(ModelConfig.tiny(text_dim=384))
-    # Give the zero-initialised output layers some weight so samples are not all zeros.
-    with torch.no_grad():
-        for p in model.parameters():
-            if p.abs().sum() == 0:
-                p.normal_(0, 0.02)
-    norm = motion.Normalizer(np.zeros(262, np.float32), np.ones(262, np.float32))
-    path = tmp_path_factory.mktemp("ckpt") / "tiny"
-    save_checkpoint(path, model, norm, MODEL_ID, {"stage": 2})
-    return path.with_suffix(".safetensors")
 
 
 def request(n=2, frames=30, steps=3, **kw):
