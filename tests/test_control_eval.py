@@ -23,7 +23,7 @@ from core.text import MODEL_ID
 
 REPO = Path(__file__).resolve().parents[1]
 CACHE = REPO / "cache" / "dataset"
-STAGE1 = REPO / "runs" / "stage1" / "last.safetensors"
+STAGE1 = REPO / "core" / "weights" / "freemotion_default.safetensors"  # the committed default
 EVALUATOR = REPO / "core" / "weights" / "evaluator"
 
 
@@ -314,7 +314,7 @@ def test_without_a_control_branch_only_explicit_is_evaluated(generators):
 @pytest.mark.slow
 def test_smoke_on_the_real_cache(tmp_path):
     if not (CACHE / "manifest.json").exists() or not STAGE1.exists():
-        pytest.skip("needs the dataset cache and runs/stage1/last.safetensors")
+        pytest.skip("needs the dataset cache (python -m core.data build)")
     out = tmp_path / "CONTROL.md"
     argv = [
         "--checkpoint",
