@@ -210,12 +210,10 @@ class Generator:
     @staticmethod
     def _place(feats: np.ndarray, placement: Placement, R_world, t_world) -> np.ndarray:
         """Move a later person rigidly so that its first frame stands at its own placement."""
-        from .data.dataset import recanonicalize, rigid
-
-        (canon,) = recanonicalize(feats)
+        (canon,) = motion.recanonicalize(feats)
         target = (np.array([placement.x, 0.0, placement.z]) - t_world) @ R_world
         R = R_world.T @ y_rotation(placement.heading)
-        return rigid(canon, R, target)
+        return motion.rigid(canon, R, target)
 
     @staticmethod
     def _to_world(feats: np.ndarray, text: str, R_world, t_world) -> PersonMotion:

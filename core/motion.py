@@ -56,9 +56,6 @@ class CanonicalFrame:
     def to_world(self, points: np.ndarray) -> np.ndarray:
         return np.asarray(points) @ y_rotation(self.heading).T + self.origin
 
-    def rotate_to_world(self, vectors: np.ndarray) -> np.ndarray:
-        return np.asarray(vectors) @ y_rotation(self.heading).T
-
 
 def facing(positions: np.ndarray) -> np.ndarray:
     """Ground-plane forward direction [..., 3] from the hips (reference §1.3 4d)."""
@@ -209,6 +206,29 @@ def decode(features: np.ndarray) -> Decoded:
     offsets = fit_offsets(positions)
     contacts = np.clip(np.asarray(features)[..., layout.CONTACTS], 0.0, 1.0)
     return Decoded(positions, inverse_kinematics(positions, offsets), offsets, contacts)
+
+
+# ---------------------------------------------------------------------------------------------
+# Rigid motions of feature sequences
+
+
+def rigid(features: np.ndarray, rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
+    """Apply a world rigid motion (x -> R x + t) to positions and velocities of [T, 262] features."""
+    out = features.copy()
+    pos = features[:, layout.POSITIONS].reshape(-1, 22, 3) @ rotation.T + translation
+    vel = features[:, layout.VELOCITIES].reshape(-1, 22, 3) @ rotation.T
+    out[:, layout.POSITIONS] = pos.reshape(len(out), -1)
+    out[:, layout.VELOCITIES] = vel.reshape(len(out), -1)
+    return out
+
+
+def recanonicalize(reference: np.ndarray, *others: np.ndarray) -> list[np.ndarray]:
+    """Move everything so ``reference``'s first frame has its pelvis over the origin, facing +Z."""
+    pos0 = positions_from_features(reference[0])
+    heading = heading_of(facing(pos0))
+    R = y_rotation(-heading)
+    t = -R @ np.array([pos0[0, 0], 0.0, pos0[0, 2]])
+    return [rigid(f, R, t) for f in (reference, *others)]
 
 
 # ---------------------------------------------------------------------------------------------

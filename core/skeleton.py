@@ -112,19 +112,6 @@ def rest_pelvis_height(offsets: np.ndarray = REST_OFFSETS) -> float:
     return float(-rest_positions(offsets)[:, 1].min())
 
 
-def bone_lengths(positions: np.ndarray) -> np.ndarray:
-    """Per-joint distance to the parent, [..., 22] (0 for the pelvis)."""
-    parents = np.array(PARENTS[1:])
-    lengths = np.linalg.norm(positions[..., 1:, :] - positions[..., parents, :], axis=-1)
-    return np.concatenate([np.zeros(lengths.shape[:-1] + (1,)), lengths], axis=-1)
-
-
-def scaled_offsets(lengths: np.ndarray) -> np.ndarray:
-    """Rest offsets with the canonical directions and the given per-joint bone lengths."""
-    directions = REST_OFFSETS / np.maximum(np.linalg.norm(REST_OFFSETS, axis=-1, keepdims=True), 1e-9)
-    return directions * np.asarray(lengths, dtype=np.float64)[:, None]
-
-
 # Axis conventions: one place for the model <-> Blender map.
 MODEL_TO_BLENDER = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 

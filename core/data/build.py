@@ -12,7 +12,6 @@ import hashlib
 import json
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -238,7 +237,3 @@ def statistics(manifest: dict) -> dict:
         synth[p["split"]] = synth.get(p["split"], 0) + 1
     table["synthetic-pairs"] = {k: {"pairs": v} for k, v in sorted(synth.items())}
     return table
-
-
-def raw_to_dict(raw: RawClip) -> dict:
-    return {k: str(v) if isinstance(v, Path) else v for k, v in asdict(raw).items()}

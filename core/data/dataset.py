@@ -11,27 +11,9 @@ import numpy as np
 from safetensors.numpy import load_file
 
 from .. import layout, motion
-from ..rotations import heading_of, y_rotation
+from ..motion import recanonicalize, rigid  # noqa: F401 - the dataset API re-exports them
+from ..rotations import y_rotation
 from . import captions
-
-
-def rigid(features: np.ndarray, rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
-    """Apply a world rigid motion (x -> R x + t) to positions and velocities of [T, 262] features."""
-    out = features.copy()
-    pos = features[:, layout.POSITIONS].reshape(-1, 22, 3) @ rotation.T + translation
-    vel = features[:, layout.VELOCITIES].reshape(-1, 22, 3) @ rotation.T
-    out[:, layout.POSITIONS] = pos.reshape(len(out), -1)
-    out[:, layout.VELOCITIES] = vel.reshape(len(out), -1)
-    return out
-
-
-def recanonicalize(reference: np.ndarray, *others: np.ndarray) -> list[np.ndarray]:
-    """Move everything so ``reference``'s first frame has its pelvis over the origin, facing +Z."""
-    pos0 = motion.positions_from_features(reference[0])
-    heading = heading_of(motion.facing(pos0))
-    R = y_rotation(-heading)
-    t = -R @ np.array([pos0[0, 0], 0.0, pos0[0, 2]])
-    return [rigid(f, R, t) for f in (reference, *others)]
 
 
 @dataclass
