@@ -1,9 +1,10 @@
 """``python -m core.bench``: how fast generation is, as ratios measured in one run.
 
 For N = 1, 2, 4 people of 10 s at 50 steps it prints seconds per person and in total, the cost of
-person k against person 1, and the ratio against a naive baseline (two guidance passes per step,
-no inference mode) run on the same inputs; then the sampler's achieved GFLOP/s against a matmul
-peak measured here. Numbers are for this machine at this moment: compare ratios, not seconds.
+person k against person 1, the same scene in float32 (where the chosen precision is another), and
+the ratio against a naive baseline (float32, two guidance passes per step, no inference mode) run
+on the same inputs; then the sampler's achieved GFLOP/s against a matmul peak measured here in the
+same float type. Numbers are for this machine at this moment: compare ratios, not seconds.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from . import layout
 from .generate import Generator, default_checkpoint
+from .model.precision import PRECISIONS, resolve
 from .scene import PersonSpec, SamplerSettings, SceneRequest
 
 PROMPTS = (
@@ -27,9 +29,9 @@ PROMPTS = (
 )
 
 
-def matmul_peak(n: int = 1024, repeats: int = 20) -> float:
-    """GFLOP/s of a square fp32 matmul, the best of a few runs."""
-    a, b = torch.randn(n, n), torch.randn(n, n)
+def matmul_peak(dtype: torch.dtype = torch.float32, n: int = 1024, repeats: int = 20) -> float:
+    """GFLOP/s of a square matmul, the best of a few runs."""
+    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
     best = float("inf")
     for _ in range(repeats):
         t = time.perf_counter()
@@ -38,13 +40,13 @@ def matmul_peak(n: int = 1024, repeats: int = 20) -> float:
     return 2 * n**3 / best / 1e9
 
 
-def run_scene(gen: Generator, people: int, seconds: float, steps: int) -> list[float]:
+def run_scene(gen: Generator, people: int, seconds: float, steps: int, precision: str) -> list[float]:
     """Seconds per person for one scene."""
     frames = int(seconds * layout.FPS)
     request = SceneRequest(
         [PersonSpec(PROMPTS[k % len(PROMPTS)], frames) for k in range(people)],
         "two people meet",
-        SamplerSettings(steps=steps, seed=0),
+        SamplerSettings(steps=steps, seed=0, precision=precision),
     )
     marks = [time.perf_counter()]
 
@@ -57,6 +59,7 @@ def run_scene(gen: Generator, people: int, seconds: float, steps: int) -> list[f
 
 
 def denoiser_flops(gen: Generator, frames: int, conditions: int) -> float:
+    # Counted on the float32 model: the same operations whatever the float type.
     """FLOPs of one guided model call (both halves) with ``conditions`` people as conditions."""
     x = torch.randn(2, frames, layout.FEATURE_DIM)
     t = torch.full((2,), 500)
@@ -76,38 +79,44 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, default=50)
     p.add_argument("--people", type=int, nargs="+", default=[1, 2, 4])
     p.add_argument("--threads", type=int, default=0)
+    p.add_argument("--precision", choices=PRECISIONS, default="auto", help="the denoiser's float type")
     args = p.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
     gen = Generator(args.checkpoint)
+    dtype = resolve(args.precision)
+    dtype_name = str(dtype).removeprefix("torch.")
     params = sum(p.numel() for p in gen.model.parameters())
     print(
-        f"model {args.checkpoint}: {params / 1e6:.1f} M parameters, torch threads {torch.get_num_threads()}"
+        f"model {args.checkpoint}: {params / 1e6:.1f} M parameters, torch threads {torch.get_num_threads()}, "
+        f"precision {args.precision} = {dtype_name}"
     )
-    run_scene(gen, 1, 1.0, 2)  # warm up: text encoder, allocator
+    for precision in {args.precision, "float32"}:
+        run_scene(gen, 1, 1.0, 2, precision)  # warm up: text encoder, allocator, the model's copy
     frames = int(args.seconds * layout.FPS)
     print(
-        f"\n{'people':>6} {'total s':>8} {'per person s':>13} {'baseline s':>11} {'speed-up':>9}"
-        "  person k / person 1"
+        f"\n{'people':>6} {'total s':>8} {'per person s':>13} {'float32 s':>10} {'baseline s':>11} "
+        f"{'speed-up':>9}  person k / person 1"
     )
     for n in args.people:
-        fast = run_scene(gen, n, args.seconds, args.steps)
+        fast = run_scene(gen, n, args.seconds, args.steps, args.precision)
+        full = fast if dtype == torch.float32 else run_scene(gen, n, args.seconds, args.steps, "float32")
         gen.batched_guidance = gen.inference_mode = False
-        slow = run_scene(gen, n, args.seconds, args.steps)
+        slow = run_scene(gen, n, args.seconds, args.steps, "float32")
         gen.batched_guidance = gen.inference_mode = True
         ratios = " ".join(f"{f / fast[0]:.2f}" for f in fast)
         print(
-            f"{n:>6} {sum(fast):>8.2f} {sum(fast) / n:>13.2f} {sum(slow):>11.2f} "
+            f"{n:>6} {sum(fast):>8.2f} {sum(fast) / n:>13.2f} {sum(full):>10.2f} {sum(slow):>11.2f} "
             f"{sum(slow) / sum(fast):>8.2f}x  {ratios}"
         )
-    peak = matmul_peak()
+    peak = matmul_peak(dtype)
     n = max(args.people)
-    fast = run_scene(gen, n, args.seconds, args.steps)
+    fast = run_scene(gen, n, args.seconds, args.steps, args.precision)
     flops = sum(denoiser_flops(gen, frames, k) for k in range(n)) * args.steps
     achieved = flops / sum(fast) / 1e9
     print(
         f"\nsampler: {flops / 1e9:.1f} GFLOP for {n} people in {sum(fast):.2f} s = {achieved:.1f} GFLOP/s; "
-        f"matmul peak {peak:.1f} GFLOP/s ({100 * achieved / peak:.0f} % of peak)"
+        f"{dtype_name} matmul peak {peak:.1f} GFLOP/s ({100 * achieved / peak:.0f} % of peak)"
     )
     goal = 10.0
     print(f"goal: 4 people x 10 s in <= {goal:.0f} s total" if 4 in args.people else "")

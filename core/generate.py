@@ -8,6 +8,7 @@ the world by person 1's placement.
 
 from __future__ import annotations
 
+import copy
 import re
 import threading
 from pathlib import Path
@@ -20,6 +21,7 @@ from .data.captions import mirror_text
 from .model.checkpoint import Checkpoint, load_checkpoint
 from .model.control import ControlSignal, explicit_guidance
 from .model.implicit import hint_from_signal
+from .model.precision import PRECISIONS, resolve
 from .model.sampler import ddim_sample, guided_denoiser, guided_denoiser_unbatched
 from .rotations import y_rotation
 from .scene import (
@@ -69,6 +71,8 @@ def validate(request: SceneRequest) -> None:
     s = request.settings
     if not 1 <= s.steps <= 1000:
         raise InvalidInput(f"Sampling steps must be between 1 and 1000, not {s.steps}.")
+    if s.precision not in PRECISIONS:
+        raise InvalidInput(f"Precision must be one of {', '.join(PRECISIONS)}, not {s.precision!r}.")
     for k, p in enumerate(request.people, 1):
         if not p.text or not p.text.strip():
             raise InvalidInput(f"Character {k} has no prompt: type what they should do.")
@@ -97,12 +101,20 @@ class Generator:
         self.path = Path(checkpoint) if checkpoint else default_checkpoint()
         self.checkpoint: Checkpoint = load_checkpoint(self.path, device=device)
         self.model = self.checkpoint.model.eval()
+        self.device = device
+        self._models = {torch.float32: self.model}  # the denoiser per dtype, made on first use
         self.normalizer = motion.Normalizer(self.checkpoint.mean, self.checkpoint.std)
         self.encoder = get_encoder()
         self.lock = threading.Lock()
         # The benchmark's naive baseline turns these off: two guidance passes, autograd bookkeeping.
         self.batched_guidance = True
         self.inference_mode = True
+
+    def model_in(self, dtype: torch.dtype):
+        """The model with its weights in ``dtype`` (a copy, kept for later requests)."""
+        if dtype not in self._models:
+            self._models[dtype] = copy.deepcopy(self.model).to(dtype).eval()
+        return self._models[dtype]
 
     def _text(self, text: str, interaction: str) -> torch.Tensor:
         vec = self.encoder.encode([text.strip()])
@@ -136,8 +148,15 @@ class Generator:
             # both halves of classifier-free guidance get it. Explicit guidance below may add to it.
             hint, hint_mask = hint_from_signal(signal, self.normalizer.mean, self.normalizer.std)
             kwargs.update(hint=hint[None], hint_mask=hint_mask[None])
+        dtype = resolve(settings.precision, self.device)
+        model = self.model_in(dtype)
+        kwargs = {k: v.to(dtype) if v is not None and v.is_floating_point() else v for k, v in kwargs.items()}
+
+        def run(x, t, text, **conditioning):  # the sampler's state stays float32
+            return model(x.to(dtype), t, text, **conditioning).float()
+
         guide = guided_denoiser if self.batched_guidance else guided_denoiser_unbatched
-        denoise = guide(self.model, text, settings.guidance_scale, **kwargs)
+        denoise = guide(run, text.to(dtype), settings.guidance_scale, **kwargs)
         gen = torch.Generator().manual_seed(int(seed))
         noise = torch.randn(1, T, layout.FEATURE_DIM, generator=gen)
         hook = None
@@ -200,7 +219,7 @@ class Generator:
                 )
                 if flip:
                     feats = motion.mirror_features(feats)
-                if k > 0 and spec.placement is not None:
+                if k > 0 and spec.placement is not None and signal is None:  # a path wins
                     feats = self._place(feats, spec.placement, R_world, t_world)
                 generated.append(feats)
         return [

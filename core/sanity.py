@@ -14,43 +14,39 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import replace
 
 import numpy as np
 
 from . import metrics
 from .generate import Generator, default_checkpoint
+from .model.precision import PRECISIONS, resolve
 from .scene import PersonSpec, SamplerSettings, SceneRequest
 from .skeleton import JOINT_INDEX
 
 R_WRIST, R_SHOULDER = JOINT_INDEX["right_wrist"], JOINT_INDEX["right_shoulder"]
 
 
-def walk(gen: Generator, seed: int, steps: int) -> dict:
-    (p,) = gen.generate(
-        SceneRequest([PersonSpec("a person walks forward", 120)], "", SamplerSettings(steps, seed=seed))
-    )
+def walk(gen: Generator, settings: SamplerSettings) -> dict:
+    (p,) = gen.generate(SceneRequest([PersonSpec("a person walks forward", 120)], "", settings))
     travel = float(np.linalg.norm(p.positions[-1, 0, [0, 2]] - p.positions[0, 0, [0, 2]]))
     return {"travel_m": travel, "pass": travel > 1.0}
 
 
-def wave(gen: Generator, seed: int, steps: int) -> dict:
-    request = SceneRequest(
-        [PersonSpec("a person waves with the right hand", 120)], "", SamplerSettings(steps, seed=seed)
-    )
+def wave(gen: Generator, settings: SamplerSettings) -> dict:
+    request = SceneRequest([PersonSpec("a person waves with the right hand", 120)], "", settings)
     (p,) = gen.generate(request)
     raised = float((p.positions[:, R_WRIST, 1] > p.positions[:, R_SHOULDER, 1]).mean())
     drift = float(np.linalg.norm(p.positions[:, 0, [0, 2]] - p.positions[0, 0, [0, 2]], axis=-1).max())
     return {"wrist_above_shoulder": raised, "pelvis_drift_m": drift, "pass": raised > 0.2 and drift <= 0.5}
 
 
-def salsa(gen: Generator, seed: int, steps: int) -> dict:
+def salsa(gen: Generator, settings: SamplerSettings) -> dict:
     people = [
         PersonSpec("a person dances salsa", 150),
         PersonSpec("a person dances salsa with their partner", 150),
     ]
-    a, b = gen.generate(
-        SceneRequest(people, "two people dance salsa together", SamplerSettings(steps, seed=seed))
-    )
+    a, b = gen.generate(SceneRequest(people, "two people dance salsa together", settings))
     dist = np.linalg.norm(a.positions[:, 0, [0, 2]] - b.positions[:, 0, [0, 2]], axis=-1)
     close = float((dist < 1.5).mean())
     pen = float(metrics.interpenetration_ratio(a.positions, b.positions, tolerance=0.02))
@@ -58,7 +54,7 @@ def salsa(gen: Generator, seed: int, steps: int) -> dict:
             "pass": close > 0.5 and pen < 0.5}  # fmt: skip
 
 
-def crowd(gen: Generator, seed: int, steps: int) -> dict:
+def crowd(gen: Generator, settings: SamplerSettings) -> dict:
     out = {}
     for n in (1, 2, 3, 4):
         people = [
@@ -66,7 +62,7 @@ def crowd(gen: Generator, seed: int, steps: int) -> dict:
             for t in ("a person waves", "a person walks", "a person bows", "a person claps")[:n]
         ]
         start = time.perf_counter()
-        result = gen.generate(SceneRequest(people, "people meet", SamplerSettings(steps, seed=seed)))
+        result = gen.generate(SceneRequest(people, "people meet", settings))
         ok = len(result) == n and all(np.isfinite(p.positions).all() for p in result)
         out[f"n{n}"] = {"ok": ok, "seconds": round(time.perf_counter() - start, 2)}
     out["pass"] = all(v["ok"] for v in out.values() if isinstance(v, dict))
@@ -81,12 +77,15 @@ def main(argv=None) -> int:
     p.add_argument("--checkpoint", default=str(default_checkpoint()))
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--steps", type=int, default=50)
+    p.add_argument("--precision", choices=PRECISIONS, default="auto", help="the denoiser's float type")
     p.add_argument("--json", help="also write the results here")
     args = p.parse_args(argv)
     gen = Generator(args.checkpoint)
+    base = SamplerSettings(args.steps, precision=args.precision)
+    print(f"precision {args.precision}: {resolve(args.precision)}", flush=True)
     report = {}
     for name, check in CHECKS.items():
-        runs = [check(gen, seed, args.steps) for seed in range(args.seeds if name != "crowd" else 1)]
+        runs = [check(gen, replace(base, seed=seed)) for seed in range(args.seeds if name != "crowd" else 1)]
         keys = [k for k in runs[0] if k != "pass" and not isinstance(runs[0][k], dict)]
         summary = {k: round(float(np.mean([r[k] for r in runs])), 3) for k in keys}
         summary["passed_seeds"] = f"{sum(r['pass'] for r in runs)}/{len(runs)}"
@@ -96,7 +95,8 @@ def main(argv=None) -> int:
         print(f"{name:<6} {json.dumps(summary)}", flush=True)
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"checkpoint": args.checkpoint, "steps": args.steps, "results": report}, f, indent=1)
+            meta = {"checkpoint": args.checkpoint, "steps": args.steps, "precision": args.precision}
+            json.dump({**meta, "results": report}, f, indent=1)
     return 0
 
 

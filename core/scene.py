@@ -47,7 +47,9 @@ class PersonSpec:
     """One person to generate.
 
     ``path`` is an optional [frames, 2] array of pelvis ground targets (x, z) in the shared world
-    frame; rows of NaN are unconstrained. ``placement`` overrides where the person starts.
+    frame; rows of NaN are unconstrained. ``placement`` overrides where the person starts: for
+    person 1 it places the whole scene (paths included, they stay in world coordinates); a later
+    person with a path follows the path, so there the path wins and the placement is not applied.
     """
 
     text: str
@@ -67,6 +69,7 @@ class SamplerSettings:
     implicit_control: bool = True  # the trained control branch, where the checkpoint has one
     control_strength: float = 1.0
     mirror_left_prompts: bool = True  # see core.generate.leads_with_left
+    precision: str = "auto"  # the denoiser's float type: auto, float32 or bfloat16 (core.model.precision)
 
 
 @dataclass

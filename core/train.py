@@ -30,6 +30,7 @@ from .data.hints import HintMotionDataset
 from .model.checkpoint import load_checkpoint, save_checkpoint
 from .model.config import ModelConfig
 from .model.freemotion import FreeMotion
+from .model.precision import native_bfloat16
 from .provenance import git_commit
 
 REPO = Path(__file__).resolve().parents[1]
@@ -189,7 +190,7 @@ class Trainer:
         a = self.args
         start = time.time() - getattr(self, "resumed_elapsed", 0.0)
         last_save, window, t_window = time.time(), [], time.time()
-        amp = self.device.type == "cuda"
+        amp = a.amp == "bf16" or (a.amp == "auto" and native_bfloat16(self.device))
         while self.step < a.steps:
             self.elapsed = time.time() - start
             if a.minutes and self.elapsed > a.minutes * 60:
@@ -197,7 +198,7 @@ class Trainer:
             for g in self.optim.param_groups:
                 g["lr"] = lr_at(self.step, a.steps, a.lr, a.warmup)
             batch = self.batch()
-            with torch.autocast("cuda", dtype=torch.bfloat16, enabled=amp):
+            with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=amp):
                 loss, terms = self.model.training_loss(batch, a.stage, self.normalizer)
             self.optim.zero_grad(set_to_none=True)
             loss.backward()
@@ -267,6 +268,12 @@ def parse_args(argv=None):
     p.add_argument("--device")
     p.add_argument("--threads", type=int, default=0, help="CPU threads for torch (0 = torch's default)")
     p.add_argument("--resume", action="store_true", help="continue from the run folder's last state")
+    p.add_argument(
+        "--amp",
+        choices=("auto", "bf16", "off"),
+        default="auto",
+        help="bfloat16 autocast (weights and optimiser stay float32); auto: where the device has it natively",
+    )
     return p.parse_args(argv)
 
 

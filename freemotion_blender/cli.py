@@ -2,7 +2,8 @@
 
     python -m freemotion_blender.cli --character "a person waves" \\
         --character "a person walks to them" [--interaction "..."] [--seconds 4] [--steps 50] \\
-        [--seed 0] [--checkpoint PATH] --out scene.blend [--preview preview.png] [--bvh-dir DIR]
+        [--seed 0] [--checkpoint PATH] [--precision auto] --out scene.blend [--preview preview.png] \\
+        [--bvh-dir DIR]
 
 Needs only the bpy module (and core's dependencies). It goes through the same plan/run/apply
 stages as the panel's Generate button, so a .blend from here is what the add-on makes.
@@ -55,6 +56,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--seed", type=int, default=0, help="seed of character 1; character k uses seed+k-1")
     parser.add_argument("--checkpoint", type=Path, default=None, help="model checkpoint (default: embedded)")
     parser.add_argument("--threads", type=int, default=0, help="CPU threads for torch (0: torch's default)")
+    parser.add_argument(
+        "--precision",
+        choices=("auto", "float32", "bfloat16"),
+        default="auto",
+        help="the model's float type (auto: bfloat16 where the CPU computes it natively)",
+    )
     parser.add_argument("--out", type=Path, required=True, help="the .blend file to write")
     parser.add_argument("--preview", type=Path, default=None, help="write a PNG contact sheet of the motion")
     parser.add_argument("--bvh-dir", type=Path, default=None, help="write one BVH file per character here")
@@ -270,6 +277,7 @@ def generate(args: argparse.Namespace) -> dict:
     scene.render.fps, scene.render.fps_base = CLI_FPS, 1.0
     fill_scene(scene, args)
     plan = generation.build_plan(scene)
+    plan.request.settings.precision = args.precision
     generation.check_request(plan, args.checkpoint)
     motions = generation.run(plan, args.checkpoint, args.threads, progress=_progress)
     summary = generation.apply(bpy.context, plan, motions)

@@ -103,6 +103,8 @@ def _label(k: int, item) -> str:
 
 def build_plan(scene) -> Plan:
     """Read ``scene.freemotion`` into a request; raises InvalidInput for anything a user can fix."""
+    from . import preferences
+
     settings = scene.freemotion
     if len(settings.characters) == 0:
         raise InvalidInput("Add at least one character (the + button in the FreeMotion panel).")
@@ -162,6 +164,7 @@ def build_plan(scene) -> Plan:
             steps=sampler.steps,
             guidance_scale=sampler.guidance_scale,
             control_strength=sampler.control_strength,
+            precision=preferences.precision(),
         ),
     )
     return Plan(scene=scene.name, request=request, characters=characters)

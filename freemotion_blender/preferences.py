@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import bpy
-from bpy.props import FloatProperty, IntProperty, StringProperty
+from bpy.props import EnumProperty, FloatProperty, IntProperty, StringProperty
 
 from . import properties
 
@@ -63,6 +63,12 @@ def cpu_threads(context=None) -> int:
     """Threads torch may use; 0 leaves torch's own default."""
     prefs = get(context)
     return prefs.threads if prefs is not None else 0
+
+
+def precision(context=None) -> str:
+    """The denoiser's float type (core.model.precision): "auto" unless the user chose one."""
+    prefs = get(context)
+    return prefs.precision if prefs is not None else "auto"
 
 
 def copy_sampler_defaults(sampler, context=None) -> None:
@@ -333,6 +339,16 @@ class FREEMOTION_AP_preferences(bpy.types.AddonPreferences):
         max=256,
         soft_max=64,
     )
+    precision: EnumProperty(
+        name="Precision",
+        description="Float type the model computes in",
+        items=(
+            ("auto", "Automatic", "bfloat16 where the CPU has it natively (AMX, AVX512-BF16), else float32"),
+            ("float32", "Full (float32)", "Full precision; about half as fast where bfloat16 is native"),
+            ("bfloat16", "Fast (bfloat16)", "bfloat16 even where the CPU emulates it (slower there)"),
+        ),
+        default="auto",
+    )
     default_steps: IntProperty(
         name="Steps",
         description="Default denoising steps for new scenes",
@@ -402,6 +418,7 @@ class FREEMOTION_AP_preferences(bpy.types.AddonPreferences):
         box.label(text="Model", icon="FILE_BLEND")
         box.prop(self, "checkpoint")
         box.prop(self, "threads")
+        box.prop(self, "precision")
 
         box = layout.box()
         box.label(text="Default Sampler Settings", icon="PREFERENCES")

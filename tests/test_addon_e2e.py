@@ -248,7 +248,7 @@ def test_cli_writes_blend_preview_and_bvh(tiny_checkpoint, tmp_path):
     proc = _run_cli(
         tmp_path,
         *("--character", "a person waves", "--character", "a person walks to them"),
-        *("--interaction", "two friends meet", "--seconds", "1", "--steps", "2"),
+        *("--interaction", "two friends meet", "--seconds", "1", "--steps", "2", "--precision", "float32"),
         *("--checkpoint", str(tiny_checkpoint), "--out", str(tmp_path / "scene.blend")),
         *("--preview", str(tmp_path / "preview.png"), "--bvh-dir", str(tmp_path / "bvh")),
     )

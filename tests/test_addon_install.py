@@ -107,9 +107,17 @@ RESULT["cycles"] = cycles
 panel = bpy.types.FREEMOTION_PT_main
 RESULT["panel_place"] = [panel.bl_space_type, panel.bl_region_type, panel.bl_category]
 prefs = bpy.context.preferences.addons[EXTENSION_MODULE].preferences
-RESULT["prefs"] = {"checkpoint": prefs.checkpoint, "threads": prefs.threads, "steps": prefs.default_steps}
+RESULT["prefs"] = {"checkpoint": prefs.checkpoint, "threads": prefs.threads, "steps": prefs.default_steps,
+                  "precision": prefs.precision}
 preferences = sys.modules[EXTENSION_MODULE + ".preferences"]
 RESULT["dependencies"] = dict(preferences.dependency_status())
+# The precision chosen in the preferences reaches the request core samples.
+bpy.ops.freemotion.character_add()
+bpy.context.scene.freemotion.characters[0].prompt = "a person waves"
+generation = sys.modules[EXTENSION_MODULE + ".generation"]
+RESULT["plan_precision"] = [generation.build_plan(bpy.context.scene).request.settings.precision]
+prefs.precision = "float32"
+RESULT["plan_precision"].append(generation.build_plan(bpy.context.scene).request.settings.precision)
 """
 
 
@@ -124,7 +132,8 @@ def test_install_and_register_twice(extension_zip, tmp_path):
     off = dict.fromkeys(on, False)
     assert result["cycles"] == [on, off, on, off, on]
     assert result["panel_place"] == ["VIEW_3D", "UI", "FreeMotion"]
-    assert result["prefs"] == {"checkpoint": "", "threads": 0, "steps": 50}
+    assert result["prefs"] == {"checkpoint": "", "threads": 0, "steps": 50, "precision": "auto"}
+    assert result["plan_precision"] == ["auto", "float32"]
     assert result["dependencies"]["torch"] == importlib.metadata.version("torch")
 
 

@@ -45,6 +45,21 @@ def test_same_seed_same_motion_and_other_seed_differs(tiny_checkpoint):
     assert not np.allclose(a[0].positions, c[0].positions)
 
 
+def test_bfloat16_precision_samples_close_to_float32(tiny_checkpoint):
+    full = generate.generate_scene(request(2, precision="float32"), tiny_checkpoint)
+    fast = generate.generate_scene(request(2, precision="bfloat16"), tiny_checkpoint)
+    again = generate.generate_scene(request(2, precision="bfloat16"), tiny_checkpoint)
+    for a, b, c in zip(full, fast, again, strict=True):
+        assert np.array_equal(b.positions, c.positions)  # deterministic in either precision
+        assert not np.array_equal(a.positions, b.positions)  # really another float type
+        assert np.abs(a.positions - b.positions).max() < 0.05
+
+
+def test_unknown_precision_is_refused_before_any_work(tiny_checkpoint):
+    with pytest.raises(InvalidInput, match="Precision must be one of"):
+        generate.generate_scene(request(1, precision="half"), tiny_checkpoint)
+
+
 def test_later_people_do_not_change_earlier_ones(tiny_checkpoint):
     one = generate.generate_scene(request(1), tiny_checkpoint)
     two = generate.generate_scene(request(2), tiny_checkpoint)
@@ -113,6 +128,16 @@ def test_explicit_control_pulls_the_pelvis_onto_the_path(tiny_checkpoint):
     req.people[0].path = np.where(np.arange(frames)[:, None] < 0, path, np.nan)
     with pytest.raises(InvalidInput):
         generate.generate_scene(req, tiny_checkpoint)
+
+
+def test_a_later_person_with_a_path_and_a_placement_follows_the_path(tiny_checkpoint):
+    frames = 30
+    path = np.stack([np.linspace(1, 2, frames), np.linspace(0, 1, frames)], -1)
+    req = request(2, frames=frames, steps=5)
+    req.people[1].path = path
+    req.people[1].placement = Placement(x=-5.0, z=4.0, heading=1.0)  # far from the path
+    second = generate.generate_scene(req, tiny_checkpoint)[1]
+    assert np.linalg.norm(second.positions[:, 0, [0, 2]] - path, axis=-1).mean() < 0.02
 
 
 def test_a_checkpoint_of_another_architecture_is_refused(tmp_path, tiny_checkpoint):

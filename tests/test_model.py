@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 
 import numpy as np
@@ -255,3 +256,61 @@ def test_checkpoint_with_missing_or_extra_tensors_is_refused(tmp_path, config):
         load_checkpoint(weights)
     with pytest.raises(InvalidInput, match="not found"):
         load_checkpoint(tmp_path / "nothing.safetensors")
+
+
+@pytest.mark.parametrize("queries", [None, 4])
+def test_attention_equals_torch_multihead_attention_with_a_zero_key(queries):
+    from core.model.blocks import MultiHeadAttention
+
+    torch.manual_seed(0)
+    reference = torch.nn.MultiheadAttention(16, 4, batch_first=True, add_zero_attn=True).eval()
+    own = MultiHeadAttention(16, 4, dropout=0.1).eval()
+    own.load_state_dict(reference.state_dict())  # the same parameters under the same names
+    x = torch.randn(3, 10, 16)
+    pad = torch.zeros(3, 10, dtype=torch.bool)
+    pad[1, 6:] = True
+    pad[2] = True  # every key masked: only the zero key is left
+    for mask in (pad, torch.zeros_like(pad), None):
+        expected = reference(x, x, x, key_padding_mask=mask, need_weights=False)[0]
+        got = own(x, mask, queries)
+        assert torch.allclose(got, expected[:, :queries], atol=1e-6)
+
+
+def test_the_last_interaction_block_skips_only_unused_work(config):
+    """The features of the shortcut (target rows only in the last block) equal the full blocks'."""
+    denoiser = randomized(Denoiser(config, output=False))
+    x, t, text, mask, cond, cond_mask = inputs(config, 2)
+    fast = denoiser(x, t, text, mask, cond, cond_mask, return_features=True)
+    full = []
+    original = [block.forward for block in denoiser.blocks]
+    for block, forward in zip(denoiser.blocks, original, strict=True):
+        block.forward = lambda *a, forward=forward, **k: forward(*a, **{**k, "target_only": False})
+    try:
+        with torch.no_grad():
+            full = denoiser(x, t, text, mask, cond, cond_mask, return_features=True)
+    finally:
+        for block in denoiser.blocks:
+            del block.forward
+    assert all(torch.allclose(a, b, atol=1e-5) for a, b in zip(fast, full, strict=True))
+
+
+def test_bfloat16_model_stays_close_to_float32(config):
+    model = randomized(FreeMotion(config))
+    x, t, text, mask, cond, cond_mask = inputs(config, 2)
+    expected = model(x, t, text, mask, cond, cond_mask)
+    half = copy.deepcopy(model).to(torch.bfloat16)
+    got = half(x.bfloat16(), t, text.bfloat16(), mask, cond.bfloat16(), cond_mask).float()
+    assert ((got - expected).norm() / expected.norm()) < 0.05
+
+
+def test_precision_names(monkeypatch):
+    from core.model import precision
+
+    assert precision.resolve("float32") is torch.float32
+    assert precision.resolve("bfloat16") is torch.bfloat16
+    monkeypatch.setattr(precision, "native_bfloat16", lambda device="cpu": False)
+    assert precision.resolve("auto") is torch.float32
+    monkeypatch.setattr(precision, "native_bfloat16", lambda device="cpu": True)
+    assert precision.resolve("auto") is torch.bfloat16
+    with pytest.raises(ValueError, match="precision must be one of"):
+        precision.resolve("float16")

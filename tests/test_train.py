@@ -62,6 +62,31 @@ def test_stage_one_then_two_and_resume(cache, tmp_path):
         assert (v == gen1[k]).all(), k
 
 
+@pytest.mark.parametrize("amp", ["bf16", "off"])
+def test_every_stage_trains_with_and_without_bfloat16_autocast(cache, tmp_path, amp):
+    s1 = tmp_path / "s1"
+    train.main(
+        ["--stage", "1", "--cache", str(cache), "--out", str(s1), "--steps", "2", "--amp", amp, *TINY, *FAST]
+    )
+    for stage in ("2", "3"):
+        out = tmp_path / f"s{stage}"
+        args = [
+            "--stage",
+            stage,
+            "--cache",
+            str(cache),
+            "--out",
+            str(out),
+            "--init",
+            str(s1 / "last.safetensors"),
+        ]
+        train.main([*args, "--steps", "2", "--amp", amp, "--threads", "1", *FAST])
+        log = (out / "train.log").read_text()
+        assert f"stage {stage} step 2/2 loss" in log and "nan" not in log
+        weights = load_checkpoint(out / "last.safetensors").model.state_dict().values()
+        assert all(bool(w.isfinite().all()) for w in weights)  # float32 weights, trained in either mode
+
+
 @pytest.mark.slow
 def test_two_processes_train_together(cache, tmp_path):
     torchrun = shutil.which("torchrun", path=str(Path(sys.executable).parent))

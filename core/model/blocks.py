@@ -8,6 +8,7 @@ state-dict keys read the same as the reference's §6.
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 
@@ -31,20 +32,63 @@ class AdaLN(nn.Module):
         return self.ln(h) * (1 + scale) + shift
 
 
+class MultiHeadAttention(nn.Module):
+    """``nn.MultiheadAttention(dim, heads, batch_first=True, add_zero_attn=True)`` with the same
+    parameters (so the same state-dict keys), computed as one packed projection of contiguous
+    [B, N, D] tokens and one fused ``scaled_dot_product_attention``.
+
+    Why not the torch module: with ``add_zero_attn`` it takes its slow path (sequence-first copies,
+    a separate bias add, a mask even when every key is valid), which is most of the sampler's time
+    on a CPU. Here the mask is dropped when nothing is masked, and ``queries`` computes only the
+    first tokens' outputs (the interaction module's last block needs the target's alone).
+    """
+
+    def __init__(self, dim: int, heads: int, dropout: float):
+        super().__init__()
+        self.heads, self.dropout = heads, dropout
+        self.in_proj_weight = nn.Parameter(torch.empty(3 * dim, dim))
+        self.in_proj_bias = nn.Parameter(torch.zeros(3 * dim))
+        self.out_proj = nn.Linear(dim, dim)
+        nn.init.xavier_uniform_(self.in_proj_weight)  # torch's own initialisation of these weights
+        nn.init.zeros_(self.out_proj.bias)
+
+    def forward(
+        self, x: torch.Tensor, key_padding_mask: torch.Tensor | None = None, queries: int | None = None
+    ) -> torch.Tensor:
+        """x [B, N, D]; key_padding_mask [B, N] True where a key must be ignored; the outputs of the
+        first ``queries`` tokens (all by default) -> [B, queries, D]."""
+        B, N, D = x.shape
+        H = self.heads
+        q_len = N if queries is None else queries
+        w, b = self.in_proj_weight, self.in_proj_bias
+        if q_len == N:
+            q, k, v = F.linear(x, w, b).view(B, N, 3, H, D // H).permute(2, 0, 3, 1, 4)
+        else:
+            q = F.linear(x[:, :q_len], w[:D], b[:D]).view(B, q_len, H, D // H).transpose(1, 2)
+            k, v = F.linear(x, w[D:], b[D:]).view(B, N, 2, H, D // H).permute(2, 0, 3, 1, 4)
+        zero = k.new_zeros(B, H, 1, D // H)  # the appended zero key and value (add_zero_attn)
+        k, v = torch.cat([k, zero], dim=2), torch.cat([v, zero], dim=2)
+        mask = None
+        if key_padding_mask is not None and bool(key_padding_mask.any()):
+            keep = torch.cat([~key_padding_mask, key_padding_mask.new_ones(B, 1)], dim=1)
+            mask = keep[:, None, None, :]
+        y = F.scaled_dot_product_attention(q, k, v, mask, self.dropout if self.training else 0.0)
+        return self.out_proj(y.transpose(1, 2).reshape(B, q_len, D))
+
+
 class SelfAttention(nn.Module):
     """MHA(AdaLN(h)); a zero key/value is appended so a row with every key masked stays finite."""
 
     def __init__(self, dim: int, heads: int, dropout: float):
         super().__init__()
         self.norm = AdaLN(dim)
-        self.attention = nn.MultiheadAttention(
-            dim, heads, dropout=dropout, batch_first=True, add_zero_attn=True
-        )
+        self.attention = MultiHeadAttention(dim, heads, dropout)
 
-    def forward(self, h: torch.Tensor, e: torch.Tensor, key_padding_mask: torch.Tensor) -> torch.Tensor:
+    def forward(
+        self, h: torch.Tensor, e: torch.Tensor, key_padding_mask: torch.Tensor, queries: int | None = None
+    ) -> torch.Tensor:
         # key_padding_mask [B, N]: True where the token must not be attended to
-        y = self.norm(h, e)
-        return self.attention(y, y, y, key_padding_mask=key_padding_mask, need_weights=False)[0]
+        return self.attention(self.norm(h, e), key_padding_mask, queries)
 
 
 class FeedForward(nn.Module):
@@ -73,10 +117,21 @@ class Block(nn.Module):
         self.ffn = FeedForward(dim, ff_size, dropout)
 
     def forward(
-        self, h: torch.Tensor, T: int, e: torch.Tensor, target_pad: torch.Tensor, all_pad: torch.Tensor
+        self,
+        h: torch.Tensor,
+        T: int,
+        e: torch.Tensor,
+        target_pad: torch.Tensor,
+        all_pad: torch.Tensor,
+        target_only: bool = False,
     ) -> torch.Tensor:
+        """``target_only`` returns just the T target tokens, computing nothing the condition
+        tokens would only need in a later block (the interaction module's last block)."""
         target = h[:, :T]
         target = target + self.sa_block(target, e, target_pad)
         h = torch.cat([target, h[:, T:]], dim=1) if h.shape[1] > T else target
-        h = h + self.condition_sa_block(h, e, all_pad)
+        if target_only:
+            h = target + self.condition_sa_block(h, e, all_pad, queries=T)
+        else:
+            h = h + self.condition_sa_block(h, e, all_pad)
         return h + self.ffn(h, e)

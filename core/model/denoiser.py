@@ -77,8 +77,10 @@ class Denoiser(nn.Module):
             all_pad = torch.cat([target_pad, ~valid.bool().reshape(B, P * T)], dim=1)
 
         features = []
+        last = len(self.blocks) - 1
         for i, block in enumerate(self.blocks):
-            h = block(h, T, e, target_pad, all_pad)
+            # Only the target's features leave the module, so its last block skips the conditions'.
+            h = block(h, T, e, target_pad, all_pad, target_only=return_features and i == last)
             if return_features:
                 features.append(h[:, :T])
             if injections is not None:

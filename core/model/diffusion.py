@@ -90,11 +90,15 @@ def training_loss(model, schedule: Schedule, batch: dict, stage: int, normalizer
     else:
         pred = model(x_t, t, text, mask)
 
-    weight = t <= config.t_bar
-    terms = target_losses(pred, x0, mask, weight, normalizer)
-    if stage == 2:
-        terms.update(interaction_losses(pred, x0, cond, mask, cond_mask, weight, normalizer))
-    total = sum(config.loss_weights[k] * v for k, v in terms.items())
-    if stage == 3:
-        terms["hint_m"] = hint_error(pred, hint, hint_mask, normalizer.std)
+    # Under bfloat16 autocast the network's output is bfloat16; the losses (positions, cross
+    # products, distance maps) run in float32 whatever the autocast.
+    pred = pred.float()
+    with torch.autocast(x0.device.type, enabled=False):
+        weight = t <= config.t_bar
+        terms = target_losses(pred, x0, mask, weight, normalizer)
+        if stage == 2:
+            terms.update(interaction_losses(pred, x0, cond, mask, cond_mask, weight, normalizer))
+        total = sum(config.loss_weights[k] * v for k, v in terms.items())
+        if stage == 3:
+            terms["hint_m"] = hint_error(pred, hint, hint_mask, normalizer.std)
     return total, {k: v.detach() for k, v in terms.items()}
