@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import bpy
-from bpy.props import EnumProperty, FloatProperty, IntProperty, StringProperty
+from bpy.props import EnumProperty, IntProperty, StringProperty
 
 from . import properties
 
@@ -74,7 +74,7 @@ def precision(context=None) -> str:
 def copy_sampler_defaults(sampler, context=None) -> None:
     """Set a scene's sampler settings to the defaults of the preferences (or the built-in ones)."""
     prefs = get(context)
-    for name in ("steps", "guidance_scale", "control_strength"):
+    for name in properties.SAMPLER_SETTINGS:
         if prefs is not None:
             setattr(sampler, name, getattr(prefs, f"default_{name}"))
         else:
@@ -349,35 +349,6 @@ class FREEMOTION_AP_preferences(bpy.types.AddonPreferences):
         ),
         default="auto",
     )
-    default_steps: IntProperty(
-        name="Steps",
-        description="Default denoising steps for new scenes",
-        default=properties.SAMPLER_DEFAULTS.steps,
-        min=1,
-        max=1000,
-        soft_min=5,
-        soft_max=200,
-    )
-    default_guidance_scale: FloatProperty(
-        name="Guidance",
-        description="Default classifier-free guidance scale for new scenes",
-        default=properties.SAMPLER_DEFAULTS.guidance_scale,
-        min=0.0,
-        max=20.0,
-        soft_max=10.0,
-        step=10,
-        precision=2,
-    )
-    default_control_strength: FloatProperty(
-        name="Path Strength",
-        description="Default strength with which characters are pulled onto their path curves",
-        default=properties.SAMPLER_DEFAULTS.control_strength,
-        min=0.0,
-        max=10.0,
-        soft_max=4.0,
-        step=10,
-        precision=2,
-    )
 
     def draw(self, context):
         layout = self.layout
@@ -423,10 +394,14 @@ class FREEMOTION_AP_preferences(bpy.types.AddonPreferences):
         box = layout.box()
         box.label(text="Default Sampler Settings", icon="PREFERENCES")
         col = box.column()
-        col.prop(self, "default_steps")
-        col.prop(self, "default_guidance_scale")
-        col.prop(self, "default_control_strength")
+        for name in properties.SAMPLER_SETTINGS:
+            col.prop(self, f"default_{name}")
 
+
+# The defaults of new scenes' sampler settings: the scene's own declarations under other names.
+FREEMOTION_AP_preferences.__annotations__.update(
+    properties.sampler_properties("default_", " (the default for new scenes)")
+)
 
 classes = (
     FREEMOTION_OT_install_dependencies,

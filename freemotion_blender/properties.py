@@ -109,38 +109,63 @@ class FREEMOTION_PG_character(bpy.types.PropertyGroup):
     )
 
 
+# Each sampler setting is declared once: the scene's own value here, and in the add-on
+# preferences the default that new scenes start from (``sampler_properties("default_", …)``).
+SAMPLER_SETTINGS = {
+    "steps": (
+        IntProperty,
+        dict(
+            name="Steps",
+            description="Denoising steps per character: more is slower and usually a little cleaner",
+            default=SAMPLER_DEFAULTS.steps,
+            min=1,
+            max=1000,
+            soft_min=5,
+            soft_max=200,
+        ),
+    ),
+    "guidance_scale": (
+        FloatProperty,
+        dict(
+            name="Guidance",
+            description="Classifier-free guidance scale: how strongly the motion follows the prompt",
+            default=SAMPLER_DEFAULTS.guidance_scale,
+            min=0.0,
+            max=20.0,
+            soft_max=10.0,
+            step=10,
+            precision=2,
+        ),
+    ),
+    "control_strength": (
+        FloatProperty,
+        dict(
+            name="Path Strength",
+            description="How strongly characters with a path curve are pulled onto it",
+            default=SAMPLER_DEFAULTS.control_strength,
+            min=0.0,
+            max=10.0,
+            soft_max=4.0,
+            step=10,
+            precision=2,
+        ),
+    ),
+}
+
+
+def sampler_properties(prefix: str = "", note: str = "") -> dict:
+    """The sampler settings as property annotations named ``prefix + name``; ``note`` is appended
+    to every description."""
+    return {
+        prefix + name: kind(**{**options, "description": options["description"] + note})
+        for name, (kind, options) in SAMPLER_SETTINGS.items()
+    }
+
+
 class FREEMOTION_PG_sampler(bpy.types.PropertyGroup):
     """Diffusion sampler settings (the defaults come from the add-on preferences)."""
 
-    steps: IntProperty(
-        name="Steps",
-        description="Denoising steps per character: more is slower and usually a little cleaner",
-        default=SAMPLER_DEFAULTS.steps,
-        min=1,
-        max=1000,
-        soft_min=5,
-        soft_max=200,
-    )
-    guidance_scale: FloatProperty(
-        name="Guidance",
-        description="Classifier-free guidance scale: how strongly the motion follows the prompt",
-        default=SAMPLER_DEFAULTS.guidance_scale,
-        min=0.0,
-        max=20.0,
-        soft_max=10.0,
-        step=10,
-        precision=2,
-    )
-    control_strength: FloatProperty(
-        name="Path Strength",
-        description="How strongly characters with a path curve are pulled onto it",
-        default=SAMPLER_DEFAULTS.control_strength,
-        min=0.0,
-        max=10.0,
-        soft_max=4.0,
-        step=10,
-        precision=2,
-    )
+    __annotations__ = sampler_properties()
 
 
 class FREEMOTION_PG_scene(bpy.types.PropertyGroup):

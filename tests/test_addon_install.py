@@ -118,6 +118,11 @@ generation = sys.modules[EXTENSION_MODULE + ".generation"]
 RESULT["plan_precision"] = [generation.build_plan(bpy.context.scene).request.settings.precision]
 prefs.precision = "float32"
 RESULT["plan_precision"].append(generation.build_plan(bpy.context.scene).request.settings.precision)
+# The preferences' sampler defaults are what "Reset Sampler Settings" gives a scene.
+prefs.default_steps, prefs.default_guidance_scale, prefs.default_control_strength = 12, 2.5, 0.5
+bpy.ops.freemotion.sampler_defaults()
+sampler = bpy.context.scene.freemotion.sampler
+RESULT["reset_sampler"] = [sampler.steps, sampler.guidance_scale, sampler.control_strength]
 """
 
 
@@ -134,6 +139,7 @@ def test_install_and_register_twice(extension_zip, tmp_path):
     assert result["panel_place"] == ["VIEW_3D", "UI", "FreeMotion"]
     assert result["prefs"] == {"checkpoint": "", "threads": 0, "steps": 50, "precision": "auto"}
     assert result["plan_precision"] == ["auto", "float32"]
+    assert result["reset_sampler"] == [12, 2.5, 0.5]
     assert result["dependencies"]["torch"] == importlib.metadata.version("torch")
 
 
