@@ -19,7 +19,7 @@ import torch
 from . import layout, motion
 from .data.captions import mirror_text
 from .model.checkpoint import Checkpoint, load_checkpoint
-from .model.control import ControlSignal, explicit_guidance
+from .model.control import ControlSignal, Spacing, explicit_guidance
 from .model.implicit import hint_from_signal
 from .model.precision import PRECISIONS, resolve
 from .model.sampler import ddim_sample, guided_denoiser, guided_denoiser_unbatched
@@ -71,6 +71,8 @@ def validate(request: SceneRequest) -> None:
     s = request.settings
     if not 1 <= s.steps <= 1000:
         raise InvalidInput(f"Sampling steps must be between 1 and 1000, not {s.steps}.")
+    if not 0.0 <= s.min_distance <= 10.0:
+        raise InvalidInput(f"The distance kept between people must be 0-10 m, not {s.min_distance:g}.")
     if s.precision not in PRECISIONS:
         raise InvalidInput(f"Precision must be one of {', '.join(PRECISIONS)}, not {s.precision!r}.")
     for k, p in enumerate(request.people, 1):
@@ -159,10 +161,17 @@ class Generator:
         denoise = guide(run, text.to(dtype), settings.guidance_scale, **kwargs)
         gen = torch.Generator().manual_seed(int(seed))
         noise = torch.randn(1, T, layout.FEATURE_DIM, generator=gen)
+        steer = signal if settings.explicit_control else None
+        spacing = Spacing.from_features(conditions, T, settings.min_distance)
         hook = None
-        if signal is not None and settings.explicit_control:
+        if steer is not None or spacing is not None:
             hook = explicit_guidance(
-                signal, self.normalizer.mean, self.normalizer.std, settings.steps, settings.control_strength
+                steer,
+                self.normalizer.mean,
+                self.normalizer.std,
+                settings.steps,
+                settings.control_strength,
+                spacing=spacing,
             )
         with torch.inference_mode(self.inference_mode):
             x0 = ddim_sample(

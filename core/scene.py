@@ -69,6 +69,7 @@ class SamplerSettings:
     implicit_control: bool = True  # the trained control branch, where the checkpoint has one
     control_strength: float = 1.0
     mirror_left_prompts: bool = True  # see core.generate.leads_with_left
+    min_distance: float = 0.5  # metres kept between people's pelvises on the ground; 0: off
     precision: str = "auto"  # the denoiser's float type: auto, float32 or bfloat16 (core.model.precision)
 
 

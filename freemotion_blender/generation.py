@@ -164,6 +164,7 @@ def build_plan(scene) -> Plan:
             steps=sampler.steps,
             guidance_scale=sampler.guidance_scale,
             control_strength=sampler.control_strength,
+            min_distance=sampler.min_distance,
             precision=preferences.precision(),
         ),
     )

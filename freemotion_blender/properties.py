@@ -150,6 +150,23 @@ SAMPLER_SETTINGS = {
             precision=2,
         ),
     ),
+    "min_distance": (
+        FloatProperty,
+        dict(
+            name="Personal Space",
+            description=(
+                "Distance kept between characters' hips, so no one stands inside another; "
+                "0 lets the model place them freely"
+            ),
+            default=SAMPLER_DEFAULTS.min_distance,
+            min=0.0,
+            max=10.0,
+            soft_max=2.0,
+            step=5,
+            precision=2,
+            subtype="DISTANCE",
+        ),
+    ),
 }
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import EnumProperty
 
-from . import preferences
+from . import preferences, properties
 from .operators import FREEMOTION_OT_cancel, FREEMOTION_OT_generate
 
 
@@ -227,9 +227,8 @@ class FREEMOTION_PT_sampler(bpy.types.Panel):
         layout.use_property_decorate = False
         sampler = _settings(context).sampler
         col = layout.column()
-        col.prop(sampler, "steps")
-        col.prop(sampler, "guidance_scale")
-        col.prop(sampler, "control_strength")
+        for name in properties.SAMPLER_SETTINGS:
+            col.prop(sampler, name)
         layout.operator(FREEMOTION_OT_sampler_defaults.bl_idname, icon="LOOP_BACK")
 
 

@@ -120,9 +120,12 @@ prefs.precision = "float32"
 RESULT["plan_precision"].append(generation.build_plan(bpy.context.scene).request.settings.precision)
 # The preferences' sampler defaults are what "Reset Sampler Settings" gives a scene.
 prefs.default_steps, prefs.default_guidance_scale, prefs.default_control_strength = 12, 2.5, 0.5
+prefs.default_min_distance = 0.75
 bpy.ops.freemotion.sampler_defaults()
 sampler = bpy.context.scene.freemotion.sampler
-RESULT["reset_sampler"] = [sampler.steps, sampler.guidance_scale, sampler.control_strength]
+names = ("steps", "guidance_scale", "control_strength", "min_distance")
+RESULT["reset_sampler"] = [getattr(sampler, k) for k in names]
+RESULT["plan_min_distance"] = generation.build_plan(bpy.context.scene).request.settings.min_distance
 """
 
 
@@ -139,7 +142,8 @@ def test_install_and_register_twice(extension_zip, tmp_path):
     assert result["panel_place"] == ["VIEW_3D", "UI", "FreeMotion"]
     assert result["prefs"] == {"checkpoint": "", "threads": 0, "steps": 50, "precision": "auto"}
     assert result["plan_precision"] == ["auto", "float32"]
-    assert result["reset_sampler"] == [12, 2.5, 0.5]
+    assert result["reset_sampler"] == [12, 2.5, 0.5, 0.75]
+    assert result["plan_min_distance"] == 0.75
     assert result["dependencies"]["torch"] == importlib.metadata.version("torch")
 
 

@@ -421,3 +421,23 @@ def test_explicit_and_implicit_control_together(checkpoints):
     err = np.linalg.norm(out[1].positions[:, 0, [0, 2]] - req.people[1].path, axis=-1).mean()
     assert err < 0.05
     assert np.array_equal(out[0].positions, generate.generate_scene(scene(None), branch)[0].positions)
+
+
+def test_spacing_pushes_only_where_people_are_too_close():
+    from core.model.control import Spacing, pelvis_ground, spacing_step
+
+    T = 6
+    mean, std = torch.zeros(262), torch.ones(262)
+    x0 = torch.zeros(T, 262)  # every joint at the origin, on every frame
+    other = np.zeros((T, 262))
+    other[:, 0] = [0.0, 0.1, 0.3, 2.0, 5.0, 0.0]  # the other pelvis's x per frame
+    spacing = Spacing.from_features([other], T, distance=1.0)
+    free = torch.tensor([True] * 5 + [False])  # the last frame is held (say, by a path)
+    out = x0
+    for _ in range(60):
+        out = spacing_step(out, spacing, mean, std, 0.25, free)
+    gap = (pelvis_ground(out, mean, std) - spacing.others[0]).norm(dim=-1)
+    assert (gap[:3] > 1.0 - 1e-4).all()  # pushed out to the distance, even from the same spot
+    assert torch.equal(out[3:], x0[3:])  # far enough already, or not free: untouched
+    assert Spacing.from_features([other], T, distance=0.0) is None
+    assert Spacing.from_features([], T, distance=1.0) is None

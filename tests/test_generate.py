@@ -46,9 +46,10 @@ def test_same_seed_same_motion_and_other_seed_differs(tiny_checkpoint):
 
 
 def test_bfloat16_precision_samples_close_to_float32(tiny_checkpoint):
-    full = generate.generate_scene(request(2, precision="float32"), tiny_checkpoint)
-    fast = generate.generate_scene(request(2, precision="bfloat16"), tiny_checkpoint)
-    again = generate.generate_scene(request(2, precision="bfloat16"), tiny_checkpoint)
+    # Without personal space, whose threshold would turn small differences into pushes or none.
+    full = generate.generate_scene(request(2, precision="float32", min_distance=0.0), tiny_checkpoint)
+    fast = generate.generate_scene(request(2, precision="bfloat16", min_distance=0.0), tiny_checkpoint)
+    again = generate.generate_scene(request(2, precision="bfloat16", min_distance=0.0), tiny_checkpoint)
     for a, b, c in zip(full, fast, again, strict=True):
         assert np.array_equal(b.positions, c.positions)  # deterministic in either precision
         assert not np.array_equal(a.positions, b.positions)  # really another float type
@@ -58,6 +59,8 @@ def test_bfloat16_precision_samples_close_to_float32(tiny_checkpoint):
 def test_unknown_precision_is_refused_before_any_work(tiny_checkpoint):
     with pytest.raises(InvalidInput, match="Precision must be one of"):
         generate.generate_scene(request(1, precision="half"), tiny_checkpoint)
+    with pytest.raises(InvalidInput, match="distance kept between people"):
+        generate.generate_scene(request(1, min_distance=-1.0), tiny_checkpoint)
 
 
 def test_later_people_do_not_change_earlier_ones(tiny_checkpoint):
@@ -138,6 +141,17 @@ def test_a_later_person_with_a_path_and_a_placement_follows_the_path(tiny_checkp
     req.people[1].placement = Placement(x=-5.0, z=4.0, heading=1.0)  # far from the path
     second = generate.generate_scene(req, tiny_checkpoint)[1]
     assert np.linalg.norm(second.positions[:, 0, [0, 2]] - path, axis=-1).mean() < 0.02
+
+
+def test_people_keep_their_personal_space(tiny_checkpoint):
+    pelvis = lambda p: p.positions[:, 0, [0, 2]]  # noqa: E731
+    free = generate.generate_scene(request(2, min_distance=0.0), tiny_checkpoint)
+    apart = generate.generate_scene(request(2, min_distance=1.5), tiny_checkpoint)
+    assert (
+        np.linalg.norm(pelvis(free[0]) - pelvis(free[1]), axis=-1).min() < 1.5
+    )  # else the test shows nothing
+    assert np.linalg.norm(pelvis(apart[0]) - pelvis(apart[1]), axis=-1).min() > 1.5 - 1e-3
+    assert np.array_equal(free[0].positions, apart[0].positions)  # person 1 has no one to keep away from
 
 
 def test_a_checkpoint_of_another_architecture_is_refused(tmp_path, tiny_checkpoint):

@@ -5,15 +5,22 @@ the joint positions are feature dims 0..65, so the gradient of the control loss 
 closed form. Moving one joint alone would tear the body apart, so the update is taken in the
 space of per-frame ground-plane translations of the whole body: every joint's x/z (and the
 velocities that follow from them) move together, which is what steering a character means.
+
+The same translations keep people apart: a person is pushed off anyone generated before it whose
+pelvis comes closer than a personal-space distance (``Spacing``), so a crowd does not stand inside
+itself where the interaction module alone would let it.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from .. import layout
+
+SPACING_FROM = 0.2  # the share of the DDIM steps, the last ones, in which people are kept apart
 
 
 @dataclass
@@ -29,40 +36,110 @@ class ControlSignal:
         return bool(self.mask.any())
 
 
-def translation_step(x0: torch.Tensor, signal: ControlSignal, mean, std, rate: float) -> torch.Tensor:
-    """One gradient step of 0.5·Σ‖p_joint − target‖² with respect to per-frame body translations,
-    mapped back into normalised feature space. x0: [T, 262] normalised."""
+def pelvis_ground(x0: torch.Tensor, mean, std, joint: int = 0) -> torch.Tensor:
+    """(x, z) of ``joint`` per frame [T, 2] in metres, from normalised features x0 [T, 262]."""
     pos = x0[:, layout.POSITIONS] * std[layout.POSITIONS] + mean[layout.POSITIONS]
-    joint = pos.view(-1, 22, 3)[:, signal.joint][:, [0, 2]]
-    grad = torch.where(signal.mask[:, None], joint - signal.targets, torch.zeros_like(joint))  # [T, 2]
-    delta = -rate * grad
-    shift = torch.zeros(x0.shape[0], 22, 3, dtype=x0.dtype)
+    return pos.view(-1, 22, 3)[:, joint][:, [0, 2]]
+
+
+def shift_ground(x0: torch.Tensor, delta: torch.Tensor, mean, std) -> torch.Tensor:
+    """x0 [T, 262] normalised with the whole body moved by delta [T, 2] (x, z) on each frame; the
+    velocities follow the moved positions."""
+    T = x0.shape[0]
+    shift = torch.zeros(T, 22, 3, dtype=x0.dtype)
     shift[:, :, 0] = delta[:, None, 0]
     shift[:, :, 2] = delta[:, None, 1]
     vel_shift = torch.zeros_like(shift)
     vel_shift[:-1] = shift[1:] - shift[:-1]
     out = x0.clone()
-    out[:, layout.POSITIONS] += shift.view(x0.shape[0], -1) / std[layout.POSITIONS]
-    out[:, layout.VELOCITIES] += vel_shift.view(x0.shape[0], -1) / std[layout.VELOCITIES]
+    out[:, layout.POSITIONS] += shift.view(T, -1) / std[layout.POSITIONS]
+    out[:, layout.VELOCITIES] += vel_shift.view(T, -1) / std[layout.VELOCITIES]
     return out
 
 
+def translation_step(x0: torch.Tensor, signal: ControlSignal, mean, std, rate: float) -> torch.Tensor:
+    """One gradient step of 0.5·Σ‖p_joint − target‖² with respect to per-frame body translations,
+    mapped back into normalised feature space. x0: [T, 262] normalised."""
+    joint = pelvis_ground(x0, mean, std, signal.joint)
+    grad = torch.where(signal.mask[:, None], joint - signal.targets, torch.zeros_like(joint))  # [T, 2]
+    return shift_ground(x0, -rate * grad, mean, std)
+
+
+@dataclass
+class Spacing:
+    """Keep a person's pelvis at least ``distance`` metres (on the ground) from other people's:
+    their pelvis paths ``others`` [P, T, 2] (x, z), ``valid`` [P, T] where they exist."""
+
+    others: torch.Tensor
+    valid: torch.Tensor
+    distance: float
+
+    @classmethod
+    def from_features(cls, people: list[np.ndarray], frames: int, distance: float) -> Spacing | None:
+        """From other people's (denormalised) features [T_j, 262]; None when there is nothing to keep."""
+        if distance <= 0 or not people:
+            return None
+        others = torch.zeros(len(people), frames, 2)
+        valid = torch.zeros(len(people), frames, dtype=torch.bool)
+        for j, feats in enumerate(people):
+            n = min(frames, len(feats))
+            pelvis = np.asarray(feats[:n, layout.POSITIONS]).reshape(n, 22, 3)[:, 0, [0, 2]]
+            others[j, :n] = torch.as_tensor(pelvis, dtype=torch.float32)
+            valid[j, :n] = True
+        return cls(others, valid, float(distance))
+
+
+def spacing_step(
+    x0: torch.Tensor, spacing: Spacing, mean, std, rate: float, free: torch.Tensor
+) -> torch.Tensor:
+    """One gradient step of 0.5·Σ max(0, d − ‖p − q_j‖)² over the other people q_j, moving the whole
+    body on the frames of ``free`` [T] only."""
+    v = pelvis_ground(x0, mean, std)[None] - spacing.others  # [P, T, 2]
+    r = v.norm(dim=-1, keepdim=True)
+    # Two pelvises on the same spot: push along x (any direction serves; this one is deterministic).
+    direction = torch.where(r > 1e-6, v / r.clamp(min=1e-6), torch.tensor([1.0, 0.0]))
+    push = (spacing.distance - r).clamp(min=0) * (spacing.valid & free[None])[..., None]
+    return shift_ground(x0, rate * (push * direction).sum(0), mean, std)
+
+
 def explicit_guidance(
-    signal: ControlSignal, mean, std, steps: int, strength: float = 1.0, iterations: int = 10, final: int = 50
+    signal: ControlSignal | None,
+    mean,
+    std,
+    steps: int,
+    strength: float = 1.0,
+    iterations: int = 10,
+    final: int = 50,
+    spacing: Spacing | None = None,
 ):
     """An ``x0_hook`` for ``ddim_sample``: ``iterations`` steps per DDIM step, ``final`` in the
-    last two, so the end result meets the targets closely while early steps only nudge."""
+    last two, so the end result meets the targets closely while early steps only nudge.
+
+    ``signal`` pulls a joint onto its path (scaled by ``strength``); ``spacing`` pushes the person
+    away from the others on the frames the path leaves free (a path wins where it says where to be),
+    in the last ``SPACING_FROM`` of the steps only: earlier predictions are a blur of where the
+    person might be, and pushing those moves the whole sample off what the interaction module
+    planned (measured: more foot skating, partners drifting apart), while the last steps settle
+    the exact placement.
+    """
     mean = torch.as_tensor(mean, dtype=torch.float32)
     std = torch.as_tensor(std, dtype=torch.float32)
     rate = min(1.0, 0.25 * strength)
+    steer = signal is not None and signal.active and strength > 0
+    spacing_from = int(steps * (1 - SPACING_FROM))
 
     def hook(x0: torch.Tensor, step: int, t: int) -> torch.Tensor:
-        if not signal.active or strength <= 0:
+        keep_apart = spacing is not None and step >= spacing_from
+        if not steer and not keep_apart:
             return x0
         n = final if step >= steps - 2 else iterations
         out = x0[0]
+        free = ~signal.mask if steer else torch.ones(out.shape[0], dtype=torch.bool)
         for _ in range(n):
-            out = translation_step(out, signal, mean, std, rate)
+            if steer:
+                out = translation_step(out, signal, mean, std, rate)
+            if keep_apart:
+                out = spacing_step(out, spacing, mean, std, 0.25, free)
         return torch.cat([out[None], x0[1:]]) if x0.shape[0] > 1 else out[None]
 
     return hook
