@@ -92,6 +92,15 @@ def path_from_curve(label: str, curve_obj, frames: int) -> np.ndarray:
     return ground
 
 
+def path_from_waypoints(label: str, empty, scene, start_frame: int, frames: int) -> np.ndarray:
+    """[frames, 2] model ground targets, NaN where free: the empty's location keys, by time."""
+    fps = scene.render.fps / scene.render.fps_base
+    try:
+        return curves.waypoints_from_empties([empty], fps, start_frame, frames)
+    except ValueError as exc:
+        raise InvalidInput(f"{label}: {exc}; or clear the Way-points field.") from exc
+
+
 # -- stage 1: the plan ------------------------------------------------------------------------------
 
 
@@ -139,6 +148,10 @@ def build_plan(scene) -> Plan:
                     f"{label}: '{item.path.name}' is not a curve; pick a curve or clear the Path field."
                 )
             path = path_from_curve(label, item.path, frames)
+        if item.waypoints is not None:
+            if path is not None:
+                raise InvalidInput(f"{label}: use a path curve or way-points, not both; clear one of them.")
+            path = path_from_waypoints(label, item.waypoints, scene, item.start_frame, frames)
         placement = None
         if item.placement is not None:
             if item.placement.type not in {"ARMATURE", "EMPTY"}:

@@ -36,6 +36,10 @@ def _is_placement(_self, obj) -> bool:
     return obj.type in {"ARMATURE", "EMPTY"}
 
 
+def _is_empty(_self, obj) -> bool:
+    return obj.type == "EMPTY"
+
+
 class FREEMOTION_PG_character(bpy.types.PropertyGroup):
     """One person of the scene; list order is generation order (person k sees persons 1..k-1)."""
 
@@ -90,6 +94,15 @@ class FREEMOTION_PG_character(bpy.types.PropertyGroup):
         description="Optional curve the character's pelvis follows over its length (start to end)",
         type=bpy.types.Object,
         poll=_is_curve,
+    )
+    waypoints: PointerProperty(
+        name="Way-points",
+        description=(
+            "Optional empty whose location keys say where the character's hips must be and when "
+            "(frames between keys are free); instead of a path curve"
+        ),
+        type=bpy.types.Object,
+        poll=_is_empty,
     )
     placement: PointerProperty(
         name="Start At",

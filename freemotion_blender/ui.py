@@ -110,7 +110,16 @@ class FREEMOTION_OT_character_duplicate(bpy.types.Operator):
         source = settings.characters[settings.active_index]
         values = {
             name: getattr(source, name)
-            for name in ("prompt", "start_frame", "seconds", "bone_map_file", "path", "placement", "seed")
+            for name in (
+                "prompt",
+                "start_frame",
+                "seconds",
+                "bone_map_file",
+                "path",
+                "waypoints",
+                "placement",
+                "seed",
+            )
         }
         item = settings.characters.add()
         item.name = _unique_name(settings.characters, source.name, skip=item)
@@ -191,6 +200,7 @@ class FREEMOTION_PT_main(bpy.types.Panel):
             else:
                 box.prop(item, "bone_map_file")
             box.prop(item, "path")
+            box.prop(item, "waypoints")
             box.prop(item, "placement")
             box.prop(item, "seed")
 

@@ -320,3 +320,37 @@ def test_default_model_character_follows_its_curve(extension_zip, tmp_path):
     errors = np.array(r["errors"])
     print(f"\npelvis vs curve (cm): mean {100 * errors.mean():.2f}, max {100 * errors.max():.2f}")
     assert errors.mean() < 0.05 and errors.max() < 0.15
+
+
+MEET_WAYPOINTS = """
+import numpy as np
+scene = bpy.context.scene
+scene.render.fps = 24
+fm = scene.freemotion
+marker = bpy.data.objects.new("Marks", None)
+scene.collection.objects.link(marker)
+keys = {1: (0.0, 0.0), 30: (1.0, -0.8), 60: (1.6, -2.0)}  # scene frame -> where the hips must be
+for frame, (x, y) in keys.items():
+    marker.location = (x, y, 0.0)
+    marker.keyframe_insert("location", frame=frame)
+bpy.ops.freemotion.character_add()
+walker = fm.characters[0]
+walker.prompt, walker.waypoints, walker.seconds, walker.start_frame = "a person walks forward", marker, 3.0, 1
+fm.sampler.steps = 12
+assert bpy.ops.freemotion.generate('EXEC_DEFAULT') == {'FINISHED'}
+rig = walker.target
+errors = {}
+for frame, target in keys.items():
+    scene.frame_set(frame)
+    head = rig.matrix_world @ rig.pose.bones["pelvis"].head
+    errors[frame] = float(np.linalg.norm(np.array(head[:2]) - np.array(target)))
+RESULT["errors"] = errors
+"""
+
+
+@pytest.mark.slow
+def test_default_model_character_meets_its_waypoints(extension_zip, tmp_path):
+    body = f"ZIP = {str(extension_zip)!r}\ninstall(ZIP)\n"
+    errors = run_bpy(body + MEET_WAYPOINTS, tmp_path)["errors"]
+    print(f"\npelvis vs way-points (cm): { ({k: round(100 * v, 2) for k, v in errors.items()}) }")
+    assert max(errors.values()) < 0.05

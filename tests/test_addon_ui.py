@@ -177,6 +177,21 @@ first.path = empty_curve
 check("curve_without_points")
 first.path = None
 
+marker = link(bpy.data.objects.new("Marker", None))
+first.waypoints = marker
+check("waypoints_without_keys")
+marker.location = (1.0, 0.0, 0.0)
+marker.keyframe_insert("location", frame=500)  # long after the character's 4 s
+check("waypoints_outside_the_character")
+marker.keyframe_insert("location", frame=10)
+line = bpy.data.curves.new("Line", 'CURVE')
+line.splines.new('POLY').points.add(1)
+line.splines[0].points[1].co = (2.0, 0.0, 0.0, 1.0)
+first.path = link(bpy.data.objects.new("Line", line))
+check("curve_and_waypoints")
+first.path = None
+first.waypoints = None
+
 first.placement = cube
 check("placement_not_armature_or_empty")
 first.placement = None
@@ -198,6 +213,9 @@ def test_generate_refuses_bad_input_and_changes_nothing(extension_zip, tmp_path)
         "same_armature_twice": "both target 'Good'",
         "degenerate_curve": "'Dot'",
         "curve_without_points": "'EmptyCurve'",
+        "waypoints_without_keys": "'Marker' has no location keys",
+        "waypoints_outside_the_character": "no way-point falls inside",
+        "curve_and_waypoints": "not both",
         "placement_not_armature_or_empty": "must be an armature or an empty",
         "checkpoint_missing": "nothing.safetensors",
     }

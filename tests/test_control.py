@@ -441,3 +441,22 @@ def test_spacing_pushes_only_where_people_are_too_close():
     assert torch.equal(out[3:], x0[3:])  # far enough already, or not free: untouched
     assert Spacing.from_features([other], T, distance=0.0) is None
     assert Spacing.from_features([], T, distance=1.0) is None
+
+
+def test_sparse_way_points_bend_the_path_instead_of_pulling_single_frames():
+    from core.model.control import ControlSignal, pelvis_ground, spread, translation_step
+
+    T = 10
+    mean, std = torch.zeros(262), torch.ones(262)
+    mask = torch.zeros(T, dtype=torch.bool)
+    mask[[2, 6]] = True
+    targets = torch.zeros(T, 2)
+    targets[2], targets[6] = torch.tensor([1.0, 0.0]), torch.tensor([2.0, -1.0])
+    signal = ControlSignal(targets, mask)
+    out = torch.zeros(T, 262)
+    for _ in range(60):
+        out = translation_step(out, signal, mean, std, 0.25, spread(mask))
+    x, z = pelvis_ground(out, mean, std).T
+    expected_x = torch.tensor([1.0, 1.0, 1.0, 1.25, 1.5, 1.75, 2.0, 2.0, 2.0, 2.0])
+    assert torch.allclose(x, expected_x, atol=1e-4) and torch.allclose(z, -(expected_x - 1), atol=1e-4)
+    assert torch.equal(spread(torch.ones(4, dtype=torch.bool)), torch.eye(4))  # a full path: frame by frame

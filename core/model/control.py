@@ -57,11 +57,39 @@ def shift_ground(x0: torch.Tensor, delta: torch.Tensor, mean, std) -> torch.Tens
     return out
 
 
-def translation_step(x0: torch.Tensor, signal: ControlSignal, mean, std, rate: float) -> torch.Tensor:
+def spread(mask: torch.Tensor) -> torch.Tensor:
+    """[T, T] linear interpolation over frames from the controlled frames of ``mask`` [T]: row f
+    blends the two controlled frames around f (the nearest one beyond the first or last).
+
+    Applied to the per-frame gradient it moves the frames between way-points along with them, so a
+    sparse control bends the whole path instead of pulling single frames out of it (a one-frame
+    jump); on a fully controlled path it is the identity."""
+    T = mask.shape[0]
+    idx = torch.nonzero(mask).flatten()
+    W = torch.zeros(T, T)
+    if idx.numel() == 0:
+        return W
+    frames = torch.arange(T)
+    right = torch.searchsorted(idx, frames).clamp(max=idx.numel() - 1)  # first controlled frame >= f
+    left = (right - 1).clamp(min=0)
+    lo, hi = idx[left].float(), idx[right].float()
+    # Between two controlled frames: linear; before the first and after the last: all on it.
+    w = torch.where(hi > lo, (frames - lo) / (hi - lo).clamp(min=1), torch.ones(T)).clamp(0, 1)
+    W[frames, idx[right]] += w
+    W[frames, idx[left]] += 1 - w
+    return W
+
+
+def translation_step(
+    x0: torch.Tensor, signal: ControlSignal, mean, std, rate: float, spreading: torch.Tensor | None = None
+) -> torch.Tensor:
     """One gradient step of 0.5·Σ‖p_joint − target‖² with respect to per-frame body translations,
-    mapped back into normalised feature space. x0: [T, 262] normalised."""
+    preconditioned by ``spreading`` (``spread(signal.mask)``; None: each frame alone), mapped back
+    into normalised feature space. x0: [T, 262] normalised."""
     joint = pelvis_ground(x0, mean, std, signal.joint)
     grad = torch.where(signal.mask[:, None], joint - signal.targets, torch.zeros_like(joint))  # [T, 2]
+    if spreading is not None:
+        grad = spreading @ grad
     return shift_ground(x0, -rate * grad, mean, std)
 
 
@@ -126,6 +154,7 @@ def explicit_guidance(
     std = torch.as_tensor(std, dtype=torch.float32)
     rate = min(1.0, 0.25 * strength)
     steer = signal is not None and signal.active and strength > 0
+    spreading = spread(signal.mask) if steer else None
     spacing_from = int(steps * (1 - SPACING_FROM))
 
     def hook(x0: torch.Tensor, step: int, t: int) -> torch.Tensor:
@@ -137,7 +166,7 @@ def explicit_guidance(
         free = ~signal.mask if steer else torch.ones(out.shape[0], dtype=torch.bool)
         for _ in range(n):
             if steer:
-                out = translation_step(out, signal, mean, std, rate)
+                out = translation_step(out, signal, mean, std, rate, spreading)
             if keep_apart:
                 out = spacing_step(out, spacing, mean, std, 0.25, free)
         return torch.cat([out[None], x0[1:]]) if x0.shape[0] > 1 else out[None]
