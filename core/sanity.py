@@ -4,6 +4,8 @@
 - "a person waves with the right hand": share of frames with the right wrist above the right
   shoulder, and the pelvis's largest ground distance from its start (want <= 0.5 m);
 - "two people dance salsa together": share of frames within 1.5 m, share interpenetrating;
+- four people greeting, with and without personal space: share of frames two bodies overlap, and
+  the later people's foot skating;
 - N = 1, 2, 3, 4 people all generate.
 Each check runs over several seeds and reports the share of seeds that pass.
 """
@@ -69,7 +71,32 @@ def crowd(gen: Generator, settings: SamplerSettings) -> dict:
     return out
 
 
-CHECKS = {"walk": walk, "wave": wave, "salsa": salsa, "crowd": crowd}
+def spacing(gen: Generator, settings: SamplerSettings) -> dict:
+    """Four people greeting, with the default personal space and without: how often two bodies
+    overlap, and what keeping them apart costs the later people's feet."""
+    texts = (
+        "a person waves with the right hand",
+        "a person walks up to them",
+        "a person bows",
+        "a person claps",
+    )
+    out = {}
+    for label, s in (("kept", settings), ("free", replace(settings, min_distance=0.0))):
+        result = gen.generate(SceneRequest([PersonSpec(t, 120) for t in texts], "people greet each other", s))
+        pairs = [(a, b) for a in range(len(result)) for b in range(a + 1, len(result))]
+        pen = [
+            metrics.interpenetration_ratio(result[a].positions, result[b].positions, tolerance=0.02)
+            for a, b in pairs
+        ]
+        out[f"interpenetrating_{label}"] = float(np.mean(pen))
+        out[f"later_skating_{label}"] = float(
+            np.mean([metrics.foot_skating_ratio(p.positions) for p in result[1:]])
+        )
+    out["pass"] = out["interpenetrating_kept"] <= out["interpenetrating_free"]
+    return out
+
+
+CHECKS = {"walk": walk, "wave": wave, "salsa": salsa, "spacing": spacing, "crowd": crowd}
 
 
 def main(argv=None) -> int:
