@@ -26,33 +26,13 @@ from core.model.implicit import (
 from core.scene import CheckpointMismatch, PersonSpec, SamplerSettings, SceneRequest
 from core.skeleton import REST_OFFSETS
 from core.text import MODEL_ID
+from tests.model_inputs import B, T, inputs, randomized
 
-B, T = 2, 12
 # The config fields of every checkpoint written before the control branch existed.
 OLD_FIELDS = {
     "input_dim", "latent_dim", "num_layers", "num_heads", "ff_size", "dropout", "text_dim", "max_len",
     "diffusion_steps", "t_bar", "cfg_scale", "text_drop", "cond_drop", "loss_weights",
 }  # fmt: skip
-
-
-def randomized(module: torch.nn.Module, seed: int = 0, scale: float = 0.2) -> torch.nn.Module:
-    """Every parameter random (zero-inits included), so every path shows in the output."""
-    g = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        for p in module.parameters():
-            p.copy_(torch.randn(p.shape, generator=g) * scale)
-    return module.eval()
-
-
-def inputs(config: ModelConfig, P: int, seed: int = 1):
-    g = torch.Generator().manual_seed(seed)
-    x = torch.randn(B, T, config.input_dim, generator=g)
-    t = torch.tensor([3, 650])
-    text = torch.randn(B, config.text_dim, generator=g)
-    mask = torch.ones(B, T, dtype=torch.bool)
-    mask[1, 9:] = False  # the second sample is shorter
-    cond = torch.randn(B, P, T, config.input_dim, generator=g)
-    return x, t, text, mask, cond, mask[:, None].repeat(1, P, 1)
 
 
 def pelvis_hint(seed: int = 2):

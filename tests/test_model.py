@@ -13,29 +13,7 @@ from safetensors.torch import load_file, save_file
 from core.model import FreeMotion, ModelConfig, load_checkpoint, save_checkpoint
 from core.model.denoiser import Denoiser
 from core.scene import CheckpointMismatch, InvalidInput
-
-B, T = 2, 12
-
-
-def randomized(model: torch.nn.Module, seed: int = 0) -> torch.nn.Module:
-    """Every parameter random (zero-inits included), so every path shows in the output."""
-    g = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        for p in model.parameters():
-            p.copy_(torch.randn(p.shape, generator=g) * 0.2)
-    return model.eval()
-
-
-def inputs(config: ModelConfig, P: int, seed: int = 1):
-    g = torch.Generator().manual_seed(seed)
-    x = torch.randn(B, T, config.input_dim, generator=g)
-    t = torch.tensor([3, 650])
-    text = torch.randn(B, config.text_dim, generator=g)
-    mask = torch.ones(B, T, dtype=torch.bool)
-    mask[1, 9:] = False  # the second sample is shorter
-    cond = torch.randn(B, P, T, config.input_dim, generator=g)
-    cond_mask = mask[:, None].repeat(1, P, 1)
-    return x, t, text, mask, cond, cond_mask
+from tests.model_inputs import B, T, inputs, randomized
 
 
 @pytest.fixture
