@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from . import layout, metrics, motion
-from .evaluate import aggregate, cell, features_of, retrieval_metrics, select, sha256, shown
+from .evaluate import aggregate, cell, features_of, retrieval_metrics, select, sha256, shown, start_run
 
 REPO = Path(__file__).resolve().parents[1]
 MIN_GEN_FRAMES, MAX_CLIP_FRAMES = 30, layout.MAX_FRAMES - 1  # what generate() accepts; 10 s crops
@@ -677,18 +677,10 @@ def evaluate_control(
 
 
 def run(args, log=None) -> dict:
-    import torch
-
-    from .data.dataset import Cache
     from .evaluator import load_evaluators, weight_paths
-    from .generate import Generator
     from .provenance import git_commit
 
-    log = log or (lambda s: print(s, file=sys.stderr, flush=True))
-    torch.set_num_threads(max(1, args.threads))
-    start = time.time()
-    cache = Cache.load(args.cache)
-    generator = Generator(args.checkpoint)
+    log, start, cache, generator = start_run(args, log)
     evaluators, ev_text, ev_info = None, "not used (--no-realism)", {}
     if not args.no_realism:
         try:

@@ -457,7 +457,9 @@ def _accuracy_text(card_meta: dict) -> str:
     return "\n".join(lines)
 
 
-def run(args, log=None) -> dict:
+def start_run(args, log=None):
+    """(log, start time, dataset cache, generator) of an evaluation command (this one and
+    core.control_eval): threads set, the cache and the checkpoint loaded."""
     import torch
 
     from .data.dataset import Cache
@@ -465,10 +467,12 @@ def run(args, log=None) -> dict:
 
     log = log or (lambda s: print(s, file=sys.stderr, flush=True))
     torch.set_num_threads(max(1, args.threads))
-    start = time.time()
-    cache = Cache.load(args.cache)
+    return log, time.time(), Cache.load(args.cache), Generator(args.checkpoint)
+
+
+def run(args, log=None) -> dict:
+    log, start, cache, generator = start_run(args, log)
     evaluators = load_evaluators(args.evaluator)
-    generator = Generator(args.checkpoint)
     guidance = args.guidance if args.guidance is not None else generator.checkpoint.config.cfg_scale
     runner = Runner(generator, args.steps, guidance)
 
