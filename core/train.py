@@ -106,6 +106,8 @@ class Trainer:
                 raise SystemExit("stage 3 needs --init <stage-2 checkpoint>")
             # A fresh branch copied from the generation module; a checkpoint that has one keeps it.
             model = load_checkpoint(a.init).model.with_control_branch()
+            if a.hint_weight is not None:
+                model.config.loss_weights["hint"] = a.hint_weight
         else:
             overrides = {
                 "latent_dim": a.latent_dim,
@@ -261,6 +263,11 @@ def parse_args(argv=None):
     p.add_argument("--ema", type=float, default=0.999)
     p.add_argument(
         "--real-fraction", type=float, default=0.5, help="stage 2: share of real (vs synthetic) pairs"
+    )
+    p.add_argument(
+        "--hint-weight",
+        type=float,
+        help="stage 3: weight of the loss on the hinted coordinates (config's default: 0)",
     )
     p.add_argument("--save-minutes", type=float, default=3.0)
     p.add_argument("--log-every", type=int, default=25)

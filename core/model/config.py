@@ -17,6 +17,9 @@ DEFAULT_LOSS_WEIGHTS = {
     "dm": 3.0,
     "ja": 3.0,
     "ro": 0.01,
+    # Stage 3 only: squared error of the prediction on the hinted coordinates (normalised), at every
+    # timestep. 0 is OmniControl's recipe (the hint is learnt through the plain losses alone).
+    "hint": 0.0,
 }
 
 # Fields that change the shapes of the weights (a checkpoint cannot be loaded into another value).
