@@ -44,7 +44,8 @@ def main(argv=None) -> int:
     if args.control_from:
         control = load_checkpoint(args.control_from)
         model = merge_control(ckpt, control)
-        meta["control_branch"] = {k: control.metadata.get(k) for k in ("stage", "steps", "train_seconds")}
+        keys = ("stage", "steps", "train_seconds", "init")
+        meta["control_branch"] = {k: control.metadata.get(k) for k in keys}
         meta["control_from"] = str(args.control_from)
     weights, config = save_checkpoint(args.out, model, ckpt, ckpt.text_encoder, meta, half=not args.full)
     print(f"wrote {weights} ({weights.stat().st_size / 1e6:.1f} MB) and {config}")

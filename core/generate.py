@@ -42,6 +42,7 @@ from .text import get_encoder
 WEIGHTS = Path(__file__).resolve().parent / "weights"
 DEFAULT_NAME = "freemotion_default"
 MIN_FRAMES = int(MIN_SECONDS * layout.FPS)
+FULL_PRECISION_BELOW = 100  # diffusion index under which the denoiser runs in float32 whatever the precision
 MAX_FRAMES = int(MAX_SECONDS * layout.FPS)
 
 
@@ -150,15 +151,21 @@ class Generator:
             # both halves of classifier-free guidance get it. Explicit guidance below may add to it.
             hint, hint_mask = hint_from_signal(signal, self.normalizer.mean, self.normalizer.std)
             kwargs.update(hint=hint[None], hint_mask=hint_mask[None])
-        dtype = resolve(settings.precision, self.device)
-        model = self.model_in(dtype)
-        kwargs = {k: v.to(dtype) if v is not None and v.is_floating_point() else v for k, v in kwargs.items()}
+        fast = resolve(settings.precision, self.device)
 
         def run(x, t, text, **conditioning):  # the sampler's state stays float32
-            return model(x.to(dtype), t, text, **conditioning).float()
+            # The last, nearly clean steps always run in float32: bfloat16 keeps 8 bits of a
+            # normalised global position, centimetres of jitter from frame to frame (foot skating)
+            # that the next steps would not remove. Earlier steps see far more noise than that.
+            dtype = fast if int(t.max()) >= FULL_PRECISION_BELOW else torch.float32
+            cast = {
+                k: v.to(dtype) if v is not None and v.is_floating_point() else v
+                for k, v in conditioning.items()
+            }
+            return self.model_in(dtype)(x.to(dtype), t, text.to(dtype), **cast).float()
 
         guide = guided_denoiser if self.batched_guidance else guided_denoiser_unbatched
-        denoise = guide(run, text.to(dtype), settings.guidance_scale, **kwargs)
+        denoise = guide(run, text, settings.guidance_scale, **kwargs)
         gen = torch.Generator().manual_seed(int(seed))
         noise = torch.randn(1, T, layout.FEATURE_DIM, generator=gen)
         steer = signal if settings.explicit_control else None

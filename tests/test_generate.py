@@ -56,6 +56,13 @@ def test_bfloat16_precision_samples_close_to_float32(tiny_checkpoint):
         assert np.abs(a.positions - b.positions).max() < 0.05
 
 
+def test_the_nearly_clean_steps_run_in_float32(tiny_checkpoint, monkeypatch):
+    monkeypatch.setattr(generate, "FULL_PRECISION_BELOW", 10_000)  # every step counts as nearly clean
+    full = generate.generate_scene(request(2, precision="float32"), tiny_checkpoint)
+    fast = generate.generate_scene(request(2, precision="bfloat16"), tiny_checkpoint)
+    assert all(np.array_equal(a.positions, b.positions) for a, b in zip(full, fast, strict=True))
+
+
 def test_unknown_precision_is_refused_before_any_work(tiny_checkpoint):
     with pytest.raises(InvalidInput, match="Precision must be one of"):
         generate.generate_scene(request(1, precision="half"), tiny_checkpoint)
