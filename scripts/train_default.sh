@@ -2,7 +2,8 @@
 # The default checkpoint's recipe, on the dataset cache (python -m core.data build):
 #   stage 1 trains the generation module; stages 2 (interaction module) and 3 (control branch) both
 #   start from stage 1 with its generation module frozen, so they can run side by side; export
-#   merges them into core/weights/freemotion_default. Every stage resumes from its run folder:
+#   merges them into core/weights/freemotion_default, whose control branch then trains on (stage 3b).
+#   Every stage resumes from its run folder:
 #   rerun this script after an interruption. The embedded model was trained on a 2-core CPU, one
 #   core per run (--threads 1); on a GPU drop --threads and raise the steps.
 set -euo pipefail
@@ -18,3 +19,9 @@ $PY -m core.train --stage 3 --out runs/stage3 --init runs/stage1/last.safetensor
     --batch-size 8 --lr 2e-4 --warmup 50 --threads $T --resume >> runs/stage3.out 2>&1 &
 wait
 $PY -m core.export runs/stage2/last.safetensors --control-from runs/stage3/last.safetensors
+# The control branch trains on from the merged model (the committed run was stopped by --minutes at
+# step 6613 of 8000); export puts the longer-trained branch into the default.
+$PY -m core.train --stage 3 --out runs/stage3b --init core/weights/freemotion_default.safetensors \
+    --steps ${STAGE3B_STEPS:-8000} --minutes ${STAGE3B_MINUTES:-105} --batch-size 8 --lr 2e-4 --warmup 50 \
+    --seed 1 --amp bf16 --threads $T --resume >> runs/stage3b.out 2>&1
+$PY -m core.export core/weights/freemotion_default.safetensors --control-from runs/stage3b/last.safetensors
