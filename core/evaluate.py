@@ -372,6 +372,8 @@ def sha256(path: Path, digits: int = 12) -> str:
 
 def build_report(result: dict) -> str:
     """docs/RESULTS.md from the result dictionary (also written as docs/results.json)."""
+    from .scene import SamplerSettings
+
     r = result
     bs = r["settings"]["batch_sizes"]
     rows = r["aggregate"]
@@ -397,7 +399,9 @@ def build_report(result: dict) -> str:
         f"- Sampling: DDIM {r['settings']['steps']} steps (the paper uses 50; fewer here for CPU time), "
         f"guidance {r['settings']['guidance']}; {r['settings']['replications']} replications with seeds "
         f"{r['settings']['seeds']} (each one a new draw of crops, captions, person swaps and new "
-        "generation seeds); values are mean ± 1.96·std/√n over replications.",
+        "generation seeds); values are mean ± 1.96·std/√n over replications. Every other sampler "
+        f"setting at the product's default (`core.scene.SamplerSettings`: personal space "
+        f"{SamplerSettings().min_distance:g} m, precision {SamplerSettings().precision}).",
         f"- Sets per replication: {r['counts_text']}.",
         f"- Generation time: {r['timing_text']}.",
         "",
