@@ -42,7 +42,7 @@ from .text import get_encoder
 WEIGHTS = Path(__file__).resolve().parent / "weights"
 DEFAULT_NAME = "freemotion_default"
 MIN_FRAMES = int(MIN_SECONDS * layout.FPS)
-FULL_PRECISION_BELOW = 100  # diffusion index under which the denoiser runs in float32 whatever the precision
+FULL_PRECISION_BELOW = 1  # diffusion index under which the denoiser runs in float32: the final step
 MAX_FRAMES = int(MAX_SECONDS * layout.FPS)
 
 
@@ -154,9 +154,9 @@ class Generator:
         fast = resolve(settings.precision, self.device)
 
         def run(x, t, text, **conditioning):  # the sampler's state stays float32
-            # The last, nearly clean steps always run in float32: bfloat16 keeps 8 bits of a
-            # normalised global position, centimetres of jitter from frame to frame (foot skating)
-            # that the next steps would not remove. Earlier steps see far more noise than that.
+            # The final step, whose prediction is the result, always runs in float32: bfloat16
+            # keeps 8 bits of a normalised global position, centimetres of jitter from frame to
+            # frame (foot skating). Every earlier step's rounding is noise the next step removes.
             dtype = fast if int(t.max()) >= FULL_PRECISION_BELOW else torch.float32
             cast = {
                 k: v.to(dtype) if v is not None and v.is_floating_point() else v

@@ -56,8 +56,8 @@ def test_bfloat16_precision_samples_close_to_float32(tiny_checkpoint):
         assert np.abs(a.positions - b.positions).max() < 0.05
 
 
-def test_the_nearly_clean_steps_run_in_float32(tiny_checkpoint, monkeypatch):
-    monkeypatch.setattr(generate, "FULL_PRECISION_BELOW", 10_000)  # every step counts as nearly clean
+def test_the_final_step_runs_in_float32(tiny_checkpoint, monkeypatch):
+    monkeypatch.setattr(generate, "FULL_PRECISION_BELOW", 10_000)  # every step counts as final
     full = generate.generate_scene(request(2, precision="float32"), tiny_checkpoint)
     fast = generate.generate_scene(request(2, precision="bfloat16"), tiny_checkpoint)
     assert all(np.array_equal(a.positions, b.positions) for a, b in zip(full, fast, strict=True))
