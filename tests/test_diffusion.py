@@ -19,26 +19,7 @@ from core.model import (
     q_sample,
 )
 from core.model.diffusion import drop_people, drop_text
-
-
-def randomized(model, seed=0):
-    """Every parameter random (zero-inits included), so guidance and conditions show in the output."""
-    g = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        for p in model.parameters():
-            p.copy_(torch.randn(p.shape, generator=g) * 0.2)
-    return model.eval()
-
-
-def inputs(config, P, B=2, T=12):
-    g = torch.Generator().manual_seed(1)
-    x = torch.randn(B, T, config.input_dim, generator=g)
-    t = torch.tensor([3, 650])
-    text = torch.randn(B, config.text_dim, generator=g)
-    mask = torch.ones(B, T, dtype=torch.bool)
-    mask[1, 9:] = False
-    cond = torch.randn(B, P, T, config.input_dim, generator=g)
-    return x, t, text, mask, cond, mask[:, None].repeat(1, P, 1)
+from tests.model_inputs import inputs, randomized
 
 
 class Stats:
