@@ -12,8 +12,7 @@ from dataclasses import dataclass
 
 import torch
 
-from .. import layout
-from .implicit import drop_hints, hint_error, hint_from_motion
+from .implicit import drop_hints, hint_error, hint_from_motion, hint_loss
 from .losses import interaction_losses, target_losses
 
 
@@ -100,8 +99,7 @@ def training_loss(model, schedule: Schedule, batch: dict, stage: int, normalizer
         if stage == 2:
             terms.update(interaction_losses(pred, x0, cond, mask, cond_mask, weight, normalizer))
         if stage == 3:
-            m = hint_mask.to(pred.dtype)
-            terms["hint"] = ((pred[..., layout.POSITIONS] - hint) ** 2 * m).sum() / m.sum().clamp(min=1.0)
+            terms["hint"] = hint_loss(pred, hint, hint_mask)
         total = sum(config.loss_weights[k] * v for k, v in terms.items())
         if stage == 3:
             terms["hint_m"] = hint_error(pred, hint, hint_mask, normalizer.std)

@@ -77,6 +77,13 @@ def hint_from_signal(signal: ControlSignal, mean, std) -> tuple[torch.Tensor, to
     return hint, mask
 
 
+def hint_loss(pred: torch.Tensor, hint: torch.Tensor, hint_mask: torch.Tensor) -> torch.Tensor:
+    """Mean squared difference in normalised units between predicted and hinted coordinates, over
+    controlled entries (0 when there are none): stage 3's optional "hint" loss term."""
+    m = hint_mask.to(pred.dtype)
+    return ((pred[..., layout.POSITIONS] - hint) ** 2 * m).sum() / m.sum().clamp(min=1.0)
+
+
 def hint_error(pred: torch.Tensor, hint: torch.Tensor, hint_mask: torch.Tensor, std) -> torch.Tensor:
     """Mean absolute distance in metres between predicted and hinted coordinates, over controlled
     entries (0 when there are none). pred [...,T,262] and hint normalised; std [262]."""
