@@ -42,8 +42,8 @@ from .text import get_encoder
 WEIGHTS = Path(__file__).resolve().parent / "weights"
 DEFAULT_NAME = "freemotion_default"
 MIN_FRAMES = int(MIN_SECONDS * layout.FPS)
-FULL_PRECISION_BELOW = 1  # diffusion index under which the denoiser runs in float32: the final step
 MAX_FRAMES = int(MAX_SECONDS * layout.FPS)
+FULL_PRECISION_BELOW = 1  # diffusion index under which the denoiser runs in float32: the final step
 
 
 def default_checkpoint() -> Path:
@@ -152,17 +152,19 @@ class Generator:
             hint, hint_mask = hint_from_signal(signal, self.normalizer.mean, self.normalizer.std)
             kwargs.update(hint=hint[None], hint_mask=hint_mask[None])
         fast = resolve(settings.precision, self.device)
+        casts: dict[torch.dtype, dict] = {}  # the conditioning per dtype, cast once per person
 
         def run(x, t, text, **conditioning):  # the sampler's state stays float32
             # The final step, whose prediction is the result, always runs in float32: bfloat16
             # keeps 8 bits of a normalised global position, centimetres of jitter from frame to
             # frame (foot skating). Every earlier step's rounding is noise the next step removes.
             dtype = fast if int(t.max()) >= FULL_PRECISION_BELOW else torch.float32
-            cast = {
-                k: v.to(dtype) if v is not None and v.is_floating_point() else v
-                for k, v in conditioning.items()
-            }
-            return self.model_in(dtype)(x.to(dtype), t, text.to(dtype), **cast).float()
+            if dtype not in casts:  # every call of one person brings the same conditioning
+                casts[dtype] = {
+                    k: v.to(dtype) if v is not None and v.is_floating_point() else v
+                    for k, v in conditioning.items()
+                }
+            return self.model_in(dtype)(x.to(dtype), t, text.to(dtype), **casts[dtype]).float()
 
         guide = guided_denoiser if self.batched_guidance else guided_denoiser_unbatched
         denoise = guide(run, text, settings.guidance_scale, **kwargs)
