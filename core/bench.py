@@ -59,8 +59,8 @@ def run_scene(gen: Generator, people: int, seconds: float, steps: int, precision
 
 
 def denoiser_flops(gen: Generator, frames: int, conditions: int) -> float:
-    # Counted on the float32 model: the same operations whatever the float type.
-    """FLOPs of one guided model call (both halves) with ``conditions`` people as conditions."""
+    """FLOPs of one guided model call (both halves) with ``conditions`` people as conditions,
+    counted on the float32 model: the same operations whatever the float type."""
     x = torch.randn(2, frames, layout.FEATURE_DIM)
     t = torch.full((2,), 500)
     text = torch.randn(2, gen.model.config.text_dim)

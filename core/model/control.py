@@ -21,6 +21,7 @@ import torch
 from .. import layout
 
 SPACING_FROM = 0.2  # the share of the DDIM steps, the last ones, in which people are kept apart
+RATE = 0.25  # step size of one guidance iteration (path steps scale it by the control strength)
 
 
 @dataclass
@@ -152,10 +153,13 @@ def explicit_guidance(
     """
     mean = torch.as_tensor(mean, dtype=torch.float32)
     std = torch.as_tensor(std, dtype=torch.float32)
-    rate = min(1.0, 0.25 * strength)
+    rate = min(1.0, RATE * strength)
     steer = signal is not None and signal.active and strength > 0
     spreading = spread(signal.mask) if steer else None
     spacing_from = int(steps * (1 - SPACING_FROM))
+    free = None
+    if spacing is not None:  # the frames spacing may move: those the path leaves free
+        free = ~signal.mask if steer else torch.ones(spacing.others.shape[1], dtype=torch.bool)
 
     def hook(x0: torch.Tensor, step: int, t: int) -> torch.Tensor:
         keep_apart = spacing is not None and step >= spacing_from
@@ -163,12 +167,11 @@ def explicit_guidance(
             return x0
         n = final if step >= steps - 2 else iterations
         out = x0[0]
-        free = ~signal.mask if steer else torch.ones(out.shape[0], dtype=torch.bool)
         for _ in range(n):
             if steer:
                 out = translation_step(out, signal, mean, std, rate, spreading)
             if keep_apart:
-                out = spacing_step(out, spacing, mean, std, 0.25, free)
+                out = spacing_step(out, spacing, mean, std, RATE, free)
         return torch.cat([out[None], x0[1:]]) if x0.shape[0] > 1 else out[None]
 
     return hook
