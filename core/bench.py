@@ -5,6 +5,7 @@ person k against person 1, the same scene in float32 (where the chosen precision
 the ratio against a naive baseline (float32, two guidance passes per step, no inference mode) run
 on the same inputs; then the sampler's achieved GFLOP/s against a matmul peak measured here in the
 same float type. Numbers are for this machine at this moment: compare ratios, not seconds.
+``--train`` measures training instead (``core.bench_train``).
 """
 
 from __future__ import annotations
@@ -73,7 +74,13 @@ def denoiser_flops(gen: Generator, frames: int, conditions: int) -> float:
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if "--train" in argv:  # the training bench has options of its own
+        from . import bench_train
+
+        return bench_train.main([a for a in argv if a != "--train"])
     p = argparse.ArgumentParser(prog="python -m core.bench", description=__doc__)
+    p.add_argument("--train", action="store_true", help="training throughput instead (see core.bench_train)")
     p.add_argument("--checkpoint", default=str(default_checkpoint()))
     p.add_argument("--seconds", type=float, default=10.0)
     p.add_argument("--steps", type=int, default=50)

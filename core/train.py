@@ -85,7 +85,16 @@ class Trainer:
         self.ema = copy.deepcopy(self.model).eval()
         self.ema.requires_grad_(False)
         self.params = self.model.stage_parameters(args.stage)
-        self.optim = torch.optim.AdamW(self.params, lr=args.lr, weight_decay=args.weight_decay)
+        # Only what trains changes; the EMA of frozen modules is their own value already.
+        trainable = {id(p) for p in self.params}
+        pairs = [
+            (e, p)
+            for e, p in zip(self.ema.parameters(), self.model.parameters(), strict=True)
+            if id(p) in trainable
+        ]
+        self.ema_params, self.model_params = [e for e, _ in pairs], [p for _, p in pairs]
+        # One fused kernel for all parameters instead of a loop of small ones per tensor.
+        self.optim = torch.optim.AdamW(self.params, lr=args.lr, weight_decay=args.weight_decay, fused=True)
         if args.resume and self._state_path().with_suffix(".json").exists():
             self._load_state()
         if self.distributed:  # data parallel: same start on every rank, gradients averaged each step
@@ -93,6 +102,9 @@ class Trainer:
                 torch.distributed.broadcast(t, 0)
             self.ema.load_state_dict(self.model.state_dict())
         self.log_path = self.out / "train.log"
+        # Every caption once, up front (a few thousand strings, seconds): later batches only look
+        # them up instead of running the text encoder on each new string mid-training.
+        self.encoder.encode(self.data.all_texts())
 
     def _build_model(self) -> FreeMotion:
         a = self.args
@@ -108,12 +120,15 @@ class Trainer:
             model = load_checkpoint(a.init).model.with_control_branch()
             if a.hint_weight is not None:
                 model.config.loss_weights["hint"] = a.hint_weight
+        elif a.init:  # stage 1 continued from a checkpoint (its architecture, its weights)
+            model = load_checkpoint(a.init).model
         else:
             overrides = {
                 "latent_dim": a.latent_dim,
                 "num_layers": a.layers,
                 "num_heads": a.heads,
                 "ff_size": a.ff,
+                "frames_per_token": a.frames_per_token,
             }
             config = getattr(ModelConfig, a.size)(**{k: v for k, v in overrides.items() if v})
             model = FreeMotion(config)
@@ -171,48 +186,68 @@ class Trainer:
     # --- the loop ------------------------------------------------------------------------------
 
     def batch(self) -> dict:
+        return self.with_text(self.samples())
+
+    def samples(self) -> dict:
+        """A collated batch of crops, texts still strings."""
         # One crop length per batch, uniform over [min_frames, max_frames]: short batches are cheap
         # on a CPU and every position up to the longest crop still gets trained.
         self.data.max_frames = int(self.rng.integers(self.args.min_frames, self.args.max_frames + 1))
         idx = self.rng.integers(0, len(self.data), self.args.batch_size)
-        b = collate([self.data[int(i)] for i in idx], self.normalizer)
+        return collate([self.data[int(i)] for i in idx], self.normalizer)
+
+    def with_text(self, b: dict) -> dict:
+        """The batch on the device with its texts embedded into one conditioning vector a sample."""
         text = embed(self.encoder, b.pop("texts"), self.device)
         inter = embed(self.encoder, b.pop("interactions"), self.device)
         b = {k: v.to(self.device) for k, v in b.items()}
         b["text"] = FreeMotion.text_vector(text, inter)
         return b
 
+    @property
+    def amp(self) -> bool:
+        a = self.args
+        return a.amp == "bf16" or (a.amp == "auto" and native_bfloat16(self.device))
+
+    def train_step(self, batch: dict, lap=lambda name: None) -> tuple[torch.Tensor, dict]:
+        """One optimiser step on ``batch``; ``lap(name)`` is called after each phase (the bench's
+        profile)."""
+        a = self.args
+        for g in self.optim.param_groups:
+            g["lr"] = lr_at(self.step, a.steps, a.lr, a.warmup)
+        with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.amp):
+            loss, terms = self.model.training_loss(batch, a.stage, self.normalizer)
+        lap("losses")
+        self.optim.zero_grad(set_to_none=True)
+        loss.backward()
+        lap("backward")
+        if self.distributed:
+            for p in self.params:
+                if p.grad is not None:
+                    torch.distributed.all_reduce(p.grad)
+                    p.grad /= torch.distributed.get_world_size()
+        torch.nn.utils.clip_grad_norm_(self.params, a.clip)
+        self.optim.step()
+        lap("optimiser")
+        self._update_ema()
+        lap("EMA")
+        self.step += 1
+        return loss, terms
+
     @torch.no_grad()
     def _update_ema(self) -> None:
         decay = min(self.args.ema, (1 + self.step) / (10 + self.step))
-        for e, p in zip(self.ema.parameters(), self.model.parameters(), strict=True):
-            e.lerp_(p, 1 - decay)
+        torch._foreach_lerp_(self.ema_params, self.model_params, 1 - decay)
 
     def run(self) -> None:
         a = self.args
         start = time.time() - getattr(self, "resumed_elapsed", 0.0)
         last_save, window, t_window = time.time(), [], time.time()
-        amp = a.amp == "bf16" or (a.amp == "auto" and native_bfloat16(self.device))
         while self.step < a.steps:
             self.elapsed = time.time() - start
             if a.minutes and self.elapsed > a.minutes * 60:
                 break
-            for g in self.optim.param_groups:
-                g["lr"] = lr_at(self.step, a.steps, a.lr, a.warmup)
-            batch = self.batch()
-            with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=amp):
-                loss, terms = self.model.training_loss(batch, a.stage, self.normalizer)
-            self.optim.zero_grad(set_to_none=True)
-            loss.backward()
-            if self.distributed:
-                for p in self.params:
-                    if p.grad is not None:
-                        torch.distributed.all_reduce(p.grad)
-                        p.grad /= torch.distributed.get_world_size()
-            torch.nn.utils.clip_grad_norm_(self.params, a.clip)
-            self.optim.step()
-            self._update_ema()
-            self.step += 1
+            loss, terms = self.train_step(self.batch())
             window.append({"loss": float(loss.detach()), **{k: float(v) for k, v in terms.items()}})
             if self.step % a.log_every == 0 and self.rank == 0:
                 mean = {k: np.mean([w[k] for w in window]) for k in window[0]}
@@ -242,13 +277,17 @@ def parse_args(argv=None):
     p.add_argument("--cache", type=Path, default=REPO / "cache" / "dataset")
     p.add_argument("--out", type=Path, required=True, help="run folder (checkpoints, train.log)")
     p.add_argument(
-        "--init", type=Path, help="stage 2: the stage-1 checkpoint to start from; stage 3: the stage-2 one"
+        "--init",
+        type=Path,
+        help="stage 2: the stage-1 checkpoint to start from; stage 3: the stage-2 one; "
+        "stage 1: a checkpoint whose generation module trains on",
     )
     p.add_argument("--size", choices=("small", "paper"), default="small")
     p.add_argument("--latent-dim", type=int)
     p.add_argument("--layers", type=int)
     p.add_argument("--heads", type=int)
     p.add_argument("--ff", type=int)
+    p.add_argument("--frames-per-token", type=int, help="token layout (config default: 1 frame a token)")
     p.add_argument("--steps", type=int, default=20000)
     p.add_argument(
         "--minutes", type=float, default=0.0, help="stop after this much training time (0 = no limit)"

@@ -292,3 +292,62 @@ def test_precision_names(monkeypatch):
     assert precision.resolve("auto") is torch.bfloat16
     with pytest.raises(ValueError, match="precision must be one of"):
         precision.resolve("float16")
+
+
+@pytest.mark.parametrize("k", [2, 5])
+@pytest.mark.parametrize("P", [0, 2])
+def test_several_frames_a_token_keep_every_frame_and_ignore_padding(k, P):
+    """T = 12 frames in tokens of k (5 leaves a partly padded last token); the second sample's
+    padding from frame 9 shares a token with valid frames and still must not count."""
+    config = ModelConfig.tiny(frames_per_token=k)
+    model = randomized(FreeMotion(config))
+    x, t, text, mask, cond, cond_mask = inputs(config, P)
+    out = model(x, t, text, mask, cond, cond_mask)
+    assert out.shape == (B, T, config.input_dim)
+    assert model.generation.motion_embed.in_features == k * config.input_dim
+    x2, cond2 = x.clone(), cond.clone()
+    x2[1, 9:] += 5.0
+    cond2[1, :, 9:] -= 5.0
+    out2 = model(x2, t, text, mask, cond2, cond_mask)
+    assert torch.allclose(out[1, :9], out2[1, :9], atol=1e-5)
+    assert torch.equal(out[0], out2[0])
+    # Every frame of a token has its own output: the frames of one token are not copies.
+    assert not torch.allclose(out[0, 0], out[0, 1])
+    if P:
+        assert not torch.allclose(out, model(x, t, text, mask))  # the conditions are read
+
+
+def test_frames_per_token_is_part_of_the_architecture(tmp_path):
+    config = ModelConfig.tiny(frames_per_token=2)
+    assert ModelConfig.from_dict(config.to_dict()) == config
+    assert "frames_per_token" not in ModelConfig.tiny().to_dict()  # older readers see no new field
+    saved(tmp_path, config)
+    assert load_checkpoint(tmp_path / "ckpt").model.config.frames_per_token == 2
+    with pytest.raises(CheckpointMismatch, match="frames_per_token 2 \\(expected 1\\)"):
+        load_checkpoint(tmp_path / "ckpt", expected=ModelConfig.tiny())
+    with pytest.raises(ValueError, match="frames_per_token"):
+        ModelConfig.tiny(frames_per_token=0)
+
+
+def test_bfloat16_training_attention_equals_the_fused_kernel():
+    """The explicit softmax path taken for bfloat16 training gives torch's fused result and
+    gradients, masks and the zero key included."""
+    from core.model.blocks import MultiHeadAttention
+
+    torch.manual_seed(0)
+    attention = MultiHeadAttention(32, 4, dropout=0.0).bfloat16()
+    x = torch.randn(3, 10, 32, dtype=torch.bfloat16, requires_grad=True)
+    pad = torch.zeros(3, 10, dtype=torch.bool)
+    pad[1, 6:] = True
+    pad[2] = True
+    explicit = attention(x, pad)  # grad enabled, bfloat16, CPU: the explicit path
+    explicit.float().square().sum().backward()
+    grad = x.grad.clone()
+    x.grad = None
+    with torch.no_grad():
+        fused = attention(x.detach(), pad)
+    assert torch.allclose(explicit.detach().float(), fused.float(), atol=2e-2)
+    reference = attention.float()
+    x32 = x.detach().float().requires_grad_()
+    reference(x32, pad).square().sum().backward()
+    assert ((grad.float() - x32.grad).norm() / x32.grad.norm()) < 0.05

@@ -98,3 +98,38 @@ def test_two_processes_train_together(cache, tmp_path):
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=train.REPO)
     assert done.returncode == 0, done.stderr[-2000:]
     assert load_checkpoint(out / "last.safetensors").metadata["steps"] == 2
+
+
+def test_stage_one_with_two_frames_a_token_continues_from_a_checkpoint(cache, tmp_path):
+    """The token layout is the run's choice; a later stage-1 run can train the same generation
+    module on from its checkpoint (a fresh machine continuing from committed weights)."""
+    s1, s1b = tmp_path / "s1", tmp_path / "s1b"
+    base = ["--stage", "1", "--cache", str(cache), "--steps", "2", *TINY, *FAST]
+    train.main([*base, "--out", str(s1), "--frames-per-token", "2"])
+    first = load_checkpoint(s1 / "last.safetensors")
+    assert first.config.frames_per_token == 2
+    train.main([*base, "--out", str(s1b), "--init", str(s1 / "last.safetensors")])
+    second = load_checkpoint(s1b / "last.safetensors")
+    assert second.config == first.config
+    changed = [
+        k for k, v in second.model.generation.state_dict().items()
+        if not (v == first.model.generation.state_dict()[k]).all()
+    ]  # fmt: skip
+    assert changed  # it trained on, from the first run's weights
+
+
+def test_every_caption_is_encoded_before_the_first_step(cache, tmp_path):
+    args = train.parse_args(["--stage", "2", "--cache", str(cache), "--out", str(tmp_path), *TINY, *FAST,
+                             "--init", str(_stage_one(cache, tmp_path / "s1"))])  # fmt: skip
+    trainer = train.Trainer(args)
+    texts = trainer.data.all_texts()
+    assert "a person walks beside them" in texts and "two people walk" in texts
+    assert all(trainer.encoder.is_cached(t) for t in texts)
+    for _ in range(20):  # what batches draw, mirrored captions included, is among them
+        sample = trainer.data[0]
+        assert {sample["text"], sample["interaction"]} - {""} <= set(texts)
+
+
+def _stage_one(cache, out) -> Path:
+    train.main(["--stage", "1", "--cache", str(cache), "--out", str(out), "--steps", "1", *TINY, *FAST])
+    return out / "last.safetensors"

@@ -63,6 +63,10 @@ class SingleMotionDataset:
     def __len__(self) -> int:
         return len(self.items)
 
+    def all_texts(self) -> list[str]:
+        """Every caption a sample can carry (mirrored ones included), each once."""
+        return _with_mirrored(t for _, _, texts in self.items for t in texts)
+
     def __getitem__(self, i: int) -> dict:
         entry, key, texts = self.items[i]
         feats = self.cache.clip(entry, key)[_crop(self.rng, entry["frames"], self.max_frames)]
@@ -111,6 +115,15 @@ class PairMotionDataset:
     def __len__(self) -> int:
         return len(self.real) * 50 + len(self.synthetic)
 
+    def all_texts(self) -> list[str]:
+        """Every caption and interaction text a sample can carry (mirrored ones included), each once."""
+        keys = ("texts", "partner_texts", "interaction_texts")
+        real = (t for c in self.real for k in keys for t in c.get(k, []))
+        synthetic = (
+            t for p, a, b in self.synthetic for t in (*p["interaction_texts"], *a["texts"], *b["texts"])
+        )
+        return _with_mirrored([*real, *synthetic])
+
     def _pick(self, texts: list[str]) -> str:
         return texts[int(self.rng.integers(len(texts)))] if texts else ""
 
@@ -149,6 +162,11 @@ class PairMotionDataset:
         if self.rng.random() < 0.5:  # which person is generated
             a, b, text_a, text_b = b, a, text_b, text_a
         return {"motion": a, "cond": b, "text": text_a, "interaction": inter}
+
+
+def _with_mirrored(texts) -> list[str]:
+    texts = list(dict.fromkeys(t for t in texts if t))
+    return list(dict.fromkeys([*texts, *(captions.mirror_text(t) for t in texts)]))
 
 
 def collate(samples: list[dict], normalizer: motion.Normalizer) -> dict:

@@ -46,6 +46,7 @@ class MultiHeadAttention(nn.Module):
     def __init__(self, dim: int, heads: int, dropout: float):
         super().__init__()
         self.heads, self.dropout = heads, dropout
+        self.explicit_training = True  # see _explicit_attention; the training bench turns it off
         self.in_proj_weight = nn.Parameter(torch.empty(3 * dim, dim))
         self.in_proj_bias = nn.Parameter(torch.zeros(3 * dim))
         self.out_proj = nn.Linear(dim, dim)
@@ -72,8 +73,30 @@ class MultiHeadAttention(nn.Module):
         if key_padding_mask is not None and bool(key_padding_mask.any()):
             keep = torch.cat([~key_padding_mask, key_padding_mask.new_ones(B, 1)], dim=1)
             mask = keep[:, None, None, :]
-        y = F.scaled_dot_product_attention(q, k, v, mask, self.dropout if self.training else 0.0)
+        if (
+            self.explicit_training
+            and q.dtype == torch.bfloat16
+            and q.requires_grad
+            and q.device.type == "cpu"
+        ):
+            y = _explicit_attention(q, k, v, mask)
+        else:
+            y = F.scaled_dot_product_attention(q, k, v, mask, self.dropout if self.training else 0.0)
         return self.out_proj(y.transpose(1, 2).reshape(B, q_len, D))
+
+
+def _explicit_attention(q, k, v, keep: torch.Tensor | None) -> torch.Tensor:
+    """softmax(q·kᵀ/√d)·v as two batched matmuls, for bfloat16 training on a CPU.
+
+    Why: there torch's fused CPU kernel runs its backward pass at a fraction of the AMX matmul speed
+    (2.6x slower forward + backward at the training shapes, measured by ``python -m core.bench
+    --train``). The attention weights are not dropped out on this path: a CPU draws about 100 M
+    random numbers a second, so dropping [B, H, N, N] weights cost more than the attention itself;
+    the feed-forward dropout stays."""
+    scores = q @ k.transpose(-1, -2) * q.shape[-1] ** -0.5
+    if keep is not None:
+        scores = scores.masked_fill(~keep, float("-inf"))
+    return torch.softmax(scores, dim=-1) @ v
 
 
 class SelfAttention(nn.Module):

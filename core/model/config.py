@@ -23,11 +23,19 @@ DEFAULT_LOSS_WEIGHTS = {
 }
 
 # Fields that change the shapes of the weights (a checkpoint cannot be loaded into another value).
-ARCHITECTURE_FIELDS = ("input_dim", "latent_dim", "num_layers", "num_heads", "ff_size", "text_dim")
+ARCHITECTURE_FIELDS = (
+    "input_dim",
+    "latent_dim",
+    "num_layers",
+    "num_heads",
+    "ff_size",
+    "text_dim",
+    "frames_per_token",
+)
 
 # Fields added after checkpoints were first written: a config without them means their default
 # (checkpoints of that time had no control branch). Every other field must still be present.
-LATER_FIELDS = ("control_branch", "hint_drop")
+LATER_FIELDS = ("control_branch", "hint_drop", "frames_per_token")
 
 
 @dataclass
@@ -50,6 +58,10 @@ class ModelConfig:
     # Off, the state dict is exactly that of a model without it.
     control_branch: bool = False
     hint_drop: float = 0.1  # stage 3 training only: a sample's hint emptied, per sample
+    # Token layout: each transformer token holds this many consecutive frames (1 = one token a
+    # frame, the paper's layout). 2 halves the tokens, so attention costs a quarter and the rest
+    # half; the network still reads and predicts every frame.
+    frames_per_token: int = 1
 
     def __post_init__(self):
         if self.latent_dim % self.num_heads:
@@ -60,6 +72,8 @@ class ModelConfig:
         if unknown:
             raise ValueError(f"unknown loss weights: {sorted(unknown)}")
         self.loss_weights = {**DEFAULT_LOSS_WEIGHTS, **self.loss_weights}
+        if not (isinstance(self.frames_per_token, int) and 1 <= self.frames_per_token <= 8):
+            raise ValueError(f"frames_per_token {self.frames_per_token} must be an integer in 1..8")
         if not 0.0 <= self.hint_drop <= 1.0:
             raise ValueError(f"hint_drop {self.hint_drop} is not a probability")
 

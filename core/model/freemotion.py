@@ -82,7 +82,7 @@ class FreeMotion(nn.Module):
         return self.generation(x, t, text, mask, injections=injections)
 
     def spatial_injections(self, x, t, text, mask, hint, hint_mask, gate=True):
-        """The control branch's per-block additions [[B,T,D]] (None when no sample is controlled).
+        """The control branch's per-block additions [[B,N,D]] (per token) (None when no sample is controlled).
         The branch sees the same noisy target, timestep and text as the generation module, and the
         encoded hint on the token features of its controlled frames; it never sees condition people."""
         if not self.has_control_branch:
