@@ -1,6 +1,9 @@
 """``python -m core.sanity``: does a checkpoint do what the prompts say? Measured, not eyeballed.
 
 - "a person walks forward": pelvis ground travel over 4 s (want > 1 m);
+- the vocabulary, in words the captions do not use (``core.gestures`` says what counts): a bow
+  (head drop >= 12 cm), a kick (an ankle above the other knee), both hands up (both wrists above
+  the shoulders in >= 25 % of frames), right / left hand waves (only that wrist up);
 - "a person waves with the right hand": share of frames with the right wrist above the right
   shoulder, and the pelvis's largest ground distance from its start (want <= 0.5 m);
 - "two people dance salsa together": share of frames within 1.5 m, share interpenetrating;
@@ -20,7 +23,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from . import metrics
+from . import gestures, metrics
 from .generate import Generator, default_checkpoint
 from .model.precision import PRECISIONS, resolve
 from .scene import PersonSpec, SamplerSettings, SceneRequest
@@ -29,10 +32,42 @@ from .skeleton import JOINT_INDEX
 R_WRIST, R_SHOULDER = JOINT_INDEX["right_wrist"], JOINT_INDEX["right_shoulder"]
 
 
+def one(gen: Generator, settings: SamplerSettings, prompt: str, frames: int = 120) -> np.ndarray:
+    (p,) = gen.generate(SceneRequest([PersonSpec(prompt, frames)], "", settings))
+    return p.positions
+
+
 def walk(gen: Generator, settings: SamplerSettings) -> dict:
-    (p,) = gen.generate(SceneRequest([PersonSpec("a person walks forward", 120)], "", settings))
-    travel = float(np.linalg.norm(p.positions[-1, 0, [0, 2]] - p.positions[0, 0, [0, 2]]))
-    return {"travel_m": travel, "pass": travel > 1.0}
+    travel = gestures.ground_travel(one(gen, settings, "a person walks forward"))
+    return {"travel_m": travel, "pass": travel > gestures.WALK_M}
+
+
+# The vocabulary: paraphrases of the training captions (none is a caption itself), 4 s each.
+def bow(gen: Generator, settings: SamplerSettings) -> dict:
+    p = one(gen, settings, "someone takes a deep bow")
+    return {"head_drop_m": gestures.head_drop(p), "pass": gestures.bows(p)}
+
+
+def kick(gen: Generator, settings: SamplerSettings) -> dict:
+    p = one(gen, settings, "a fighter throws a kick")
+    return {"ankle_over_knee_m": gestures.kick_height(p), "pass": gestures.kicks(p)}
+
+
+def hands_up(gen: Generator, settings: SamplerSettings) -> dict:
+    p = one(gen, settings, "somebody lifts both hands up high")
+    return {"both_wrists_up": gestures.both_up_share(p), "pass": gestures.raises_both_hands(p)}
+
+
+def wave_right(gen: Generator, settings: SamplerSettings) -> dict:
+    p = one(gen, settings, "someone waves their right hand")
+    return {"right_up": gestures.wrist_up_share(p, "right"), "left_up": gestures.wrist_up_share(p, "left"),
+            "pass": gestures.waves(p, "right")}  # fmt: skip
+
+
+def wave_left(gen: Generator, settings: SamplerSettings) -> dict:
+    p = one(gen, settings, "the person waves their left hand")
+    return {"left_up": gestures.wrist_up_share(p, "left"), "right_up": gestures.wrist_up_share(p, "right"),
+            "pass": gestures.waves(p, "left")}  # fmt: skip
 
 
 def wave(gen: Generator, settings: SamplerSettings) -> dict:
@@ -96,7 +131,15 @@ def spacing(gen: Generator, settings: SamplerSettings) -> dict:
     return out
 
 
-CHECKS = {"walk": walk, "wave": wave, "salsa": salsa, "spacing": spacing, "crowd": crowd}
+VOCABULARY = {
+    "walk": walk,
+    "bow": bow,
+    "kick": kick,
+    "hands_up": hands_up,
+    "wave_right": wave_right,
+    "wave_left": wave_left,
+}
+CHECKS = {**VOCABULARY, "wave": wave, "salsa": salsa, "spacing": spacing, "crowd": crowd}
 
 
 def main(argv=None) -> int:
@@ -106,12 +149,15 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, default=50)
     p.add_argument("--precision", choices=PRECISIONS, default="auto", help="the denoiser's float type")
     p.add_argument("--json", help="also write the results here")
+    p.add_argument("--only", nargs="+", choices=sorted(CHECKS), help="run just these checks")
     args = p.parse_args(argv)
     gen = Generator(args.checkpoint)
     base = SamplerSettings(args.steps, precision=args.precision)
     print(f"precision {args.precision}: {resolve(args.precision)}", flush=True)
     report = {}
     for name, check in CHECKS.items():
+        if args.only and name not in args.only:
+            continue
         runs = [check(gen, replace(base, seed=seed)) for seed in range(args.seeds if name != "crowd" else 1)]
         keys = [k for k in runs[0] if k != "pass" and not isinstance(runs[0][k], dict)]
         summary = {k: round(float(np.mean([r[k] for r in runs])), 3) for k in keys}

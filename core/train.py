@@ -73,9 +73,9 @@ class Trainer:
         self.encoder = text_module.get_encoder()
         data_seed = args.seed * 1000 + self.rank
         if args.stage == 1:
-            self.data = SingleMotionDataset(self.cache, "train", seed=data_seed)
+            self.data = SingleMotionDataset(self.cache, "train", seed=data_seed, balance=args.balance)
         elif args.stage == 3:
-            self.data = HintMotionDataset(self.cache, "train", seed=data_seed)
+            self.data = HintMotionDataset(self.cache, "train", seed=data_seed, balance=args.balance)
         else:
             self.data = PairMotionDataset(
                 self.cache, "train", seed=data_seed, real_fraction=args.real_fraction
@@ -193,7 +193,8 @@ class Trainer:
         # One crop length per batch, uniform over [min_frames, max_frames]: short batches are cheap
         # on a CPU and every position up to the longest crop still gets trained.
         self.data.max_frames = int(self.rng.integers(self.args.min_frames, self.args.max_frames + 1))
-        idx = self.rng.integers(0, len(self.data), self.args.batch_size)
+        weights = getattr(self.data, "weights", None)
+        idx = self.rng.choice(len(self.data), self.args.batch_size, p=weights)
         return collate([self.data[int(i)] for i in idx], self.normalizer)
 
     def with_text(self, b: dict) -> dict:
@@ -295,6 +296,12 @@ def parse_args(argv=None):
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--min-frames", type=int, default=40, help="shortest crop of a batch")
     p.add_argument("--max-frames", type=int, default=299, help="longest crop of a batch (feature frames)")
+    p.add_argument(
+        "--balance",
+        type=float,
+        default=0.5,
+        help="stages 1 and 3: draw an action with n clips in proportion to n^(1 - balance) (0 = uniform)",
+    )
     p.add_argument("--lr", type=float, default=2e-4)
     p.add_argument("--weight-decay", type=float, default=2e-5)
     p.add_argument("--warmup", type=int, default=500)

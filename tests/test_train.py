@@ -133,3 +133,20 @@ def test_every_caption_is_encoded_before_the_first_step(cache, tmp_path):
 def _stage_one(cache, out) -> Path:
     train.main(["--stage", "1", "--cache", str(cache), "--out", str(out), "--steps", "1", *TINY, *FAST])
     return out / "last.safetensors"
+
+
+@pytest.mark.parametrize(("balance", "share"), [(0.0, 0.1), (0.5, 0.25), (1.0, 0.5)])
+def test_rare_actions_are_drawn_more_often_with_balance(balance, share):
+    import numpy as np
+
+    from core.data.dataset import Cache, SingleMotionDataset
+    from core.motion import Normalizer
+
+    clips = [{"id": f"c{i}", "source": "s", "start": 0, "frames": 10, "texts": ["t"], "split": "train",
+              "content": "common" if i < 9 else "rare"} for i in range(10)]  # fmt: skip
+    cache = Cache(np.zeros((10, 262), np.float32), Normalizer(np.zeros(262), np.ones(262)), {"clips": clips})
+    data = SingleMotionDataset(cache, balance=balance)
+    assert data.weights.sum() == pytest.approx(1.0)
+    assert data.weights[-1] == pytest.approx(share)
+    with pytest.raises(ValueError, match="balance"):
+        SingleMotionDataset(cache, balance=1.5)

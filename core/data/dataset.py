@@ -46,11 +46,24 @@ def _crop(rng: np.random.Generator, frames: int, max_frames: int) -> slice:
 
 
 class SingleMotionDataset:
-    """Stage 1: every person of the split on its own (pair partners too), with its own text."""
+    """Stage 1: every person of the split on its own (pair partners too), with its own text.
+
+    ``weights`` (sums to 1) is how often a trainer draws each item: an action that has n clips is
+    drawn in proportion to n^(1 - balance) instead of n. The Bandai-Namco contents range from 436
+    clips (raising a hand) to a single one (kick), so uniform draws would show a bow 0.5 % of the
+    time and the kick 0.04 %; ``balance`` 0.5 gives them about 1.6 % and 0.4 %.
+    """
 
     def __init__(
-        self, cache: Cache, split: str = "train", max_frames: int = layout.MAX_FRAMES - 1, seed: int = 0
+        self,
+        cache: Cache,
+        split: str = "train",
+        max_frames: int = layout.MAX_FRAMES - 1,
+        seed: int = 0,
+        balance: float = 0.0,
     ):
+        if not 0.0 <= balance <= 1.0:
+            raise ValueError(f"balance {balance} must be in 0..1")
         self.cache, self.max_frames, self.split = cache, max_frames, split
         self.rng = np.random.default_rng(seed)
         self.items = []
@@ -59,6 +72,10 @@ class SingleMotionDataset:
             if "partner_start" in c:
                 self.items.append((c, "partner_start", c["partner_texts"]))
         self.mirror = split == "train"
+        groups = [c.get("content", c["source"]) for c, _, _ in self.items]
+        counts = {g: groups.count(g) for g in set(groups)}
+        w = np.array([counts[g] ** -balance for g in groups])
+        self.weights = w / w.sum()
 
     def __len__(self) -> int:
         return len(self.items)
