@@ -150,9 +150,12 @@ def main(argv=None) -> int:
     p.add_argument("--precision", choices=PRECISIONS, default="auto", help="the denoiser's float type")
     p.add_argument("--json", help="also write the results here")
     p.add_argument("--only", nargs="+", choices=sorted(CHECKS), help="run just these checks")
+    p.add_argument(
+        "--no-mirror", action="store_true", help="sample left-handed prompts as they are (no mirror rule)"
+    )
     args = p.parse_args(argv)
     gen = Generator(args.checkpoint)
-    base = SamplerSettings(args.steps, precision=args.precision)
+    base = SamplerSettings(args.steps, precision=args.precision, mirror_left_prompts=not args.no_mirror)
     print(f"precision {args.precision}: {resolve(args.precision)}", flush=True)
     report = {}
     for name, check in CHECKS.items():
@@ -168,7 +171,8 @@ def main(argv=None) -> int:
         print(f"{name:<6} {json.dumps(summary)}", flush=True)
     if args.json:
         with open(args.json, "w") as f:
-            meta = {"checkpoint": args.checkpoint, "steps": args.steps, "precision": args.precision}
+            meta = {"checkpoint": args.checkpoint, "steps": args.steps, "precision": args.precision,
+                    "mirror_left_prompts": not args.no_mirror}  # fmt: skip
             json.dump({**meta, "results": report}, f, indent=1)
     return 0
 

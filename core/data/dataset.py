@@ -72,7 +72,7 @@ class SingleMotionDataset:
             if "partner_start" in c:
                 self.items.append((c, "partner_start", c["partner_texts"]))
         self.mirror = split == "train"
-        groups = [c.get("content", c["source"]) for c, _, _ in self.items]
+        groups = [c.get("content", c.get("source")) for c, _, _ in self.items]
         counts = {g: groups.count(g) for g in set(groups)}
         w = np.array([counts[g] ** -balance for g in groups])
         self.weights = w / w.sum()

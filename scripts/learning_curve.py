@@ -1,0 +1,59 @@
+"""One point of a training run's learning curve: one-person metrics of a checkpoint on the
+validation split (64 clips, 20 steps, one replication), appended as a JSON line to ``--log``.
+
+    python scripts/learning_curve.py runs/stage1/last.safetensors --log runs/stage1/curve.jsonl
+
+The checkpoint is copied first, so a run that writes it meanwhile cannot change what is measured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from core import evaluate  # noqa: E402
+from core.model.checkpoint import load_checkpoint  # noqa: E402
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("checkpoint", type=Path)
+    p.add_argument("--log", type=Path, required=True)
+    p.add_argument("--label", default="")
+    p.add_argument("--clips", type=int, default=64)
+    args = p.parse_args(argv)
+    with tempfile.TemporaryDirectory() as tmp:
+        ckpt = Path(tmp) / "ckpt.safetensors"
+        shutil.copy(args.checkpoint, ckpt)
+        shutil.copy(args.checkpoint.with_suffix(".json"), ckpt.with_suffix(".json"))
+        meta = load_checkpoint(ckpt).metadata
+        out = Path(tmp) / "eval.md"
+        evaluate.main([
+            "--checkpoint", str(ckpt), "--split", "val", "--no-pairs", "--replications", "1",
+            "--max-clips", str(args.clips), "--mm-prompts", "2", "--mm-repeats", "2",
+            "--three-person-scenes", "0", "--out", str(out), "--log-every", "1000",
+        ])  # fmt: skip
+        result = json.loads(out.with_name("results.json").read_text())
+    gen = {k: round(v["mean"], 4) for k, v in result["aggregate"]["Generated (one person)"].items()}
+    point = {
+        "label": args.label or str(args.checkpoint),
+        "steps": meta.get("steps"),
+        "samples": (meta.get("steps") or 0) * (meta.get("batch_size") or 0),
+        "train_minutes": round((meta.get("train_seconds") or 0) / 60, 1),
+        **{k: gen[k] for k in ("top3@32", "fid", "mm_dist", "foot_skating", "diversity") if k in gen},
+    }
+    with open(args.log, "a") as f:
+        f.write(json.dumps(point) + "\n")
+    print(json.dumps(point))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
