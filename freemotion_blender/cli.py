@@ -3,17 +3,19 @@
     python -m freemotion_blender.cli --character "a person waves" \\
         --character "a person walks to them" [--interaction "..."] [--seconds 4] [--steps 50] \\
         [--seed 0] [--checkpoint PATH] [--precision auto] --out scene.blend [--preview preview.png] \\
-        [--bvh-dir DIR]
+        [--bvh-dir DIR] [--overwrite]
 
 Needs only the bpy module (and core's dependencies). It goes through the same plan/run/apply
 stages as the panel's Generate button, so a .blend from here is what the add-on makes.
-On failure it prints one line, ``freemotion: error: …``, and exits with status 1.
+On failure it prints one line, ``freemotion: error: …``, and exits with status 1. An existing
+``--out`` or ``--preview`` is never replaced without ``--overwrite``.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import re
 import sys
 import tempfile
@@ -63,6 +65,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         help="the model's float type (auto: bfloat16 where the CPU computes it natively)",
     )
     parser.add_argument("--out", type=Path, required=True, help="the .blend file to write")
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace --out and --preview where they exist (without it an existing file is never touched)",
+    )
     parser.add_argument("--preview", type=Path, default=None, help="write a PNG contact sheet of the motion")
     parser.add_argument("--bvh-dir", type=Path, default=None, help="write one BVH file per character here")
     return parser.parse_args(argv)
@@ -87,6 +94,12 @@ def check_args(args: argparse.Namespace) -> None:
         raise core_scene.InvalidInput(f"--guidance must be between 0 and 20, not {args.guidance:g}.")
     if args.out.suffix.lower() != ".blend":
         raise core_scene.InvalidInput(f"--out must name a .blend file, not {args.out}.")
+    for flag, path in (("--out", args.out), ("--preview", args.preview)):
+        if path is not None and path.exists() and not args.overwrite:
+            raise core_scene.InvalidInput(
+                f"{flag} {path} already exists; nothing was changed. Name another file, or pass "
+                "--overwrite to replace it."
+            )
 
 
 def fill_scene(scene, args: argparse.Namespace) -> None:
@@ -267,6 +280,21 @@ def render_preview(scene, frames: list[int], path: Path) -> Path:
 # -- main -------------------------------------------------------------------------------------------------
 
 
+def save_blend(path: Path) -> None:
+    """Write the session to ``path`` through a temporary file in the same folder, renamed over it
+    only once complete: a failed save leaves whatever was there as it was."""
+    import bpy
+
+    path = path.resolve()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.partial.blend")
+    try:
+        bpy.ops.wm.save_as_mainfile(filepath=str(tmp), check_existing=False, copy=True)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def generate(args: argparse.Namespace) -> dict:
     import bpy
 
@@ -288,8 +316,7 @@ def generate(args: argparse.Namespace) -> dict:
     )
     add_camera_and_light(scene, motions)
     result = {"summary": summary, "blend": args.out.resolve()}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    bpy.ops.wm.save_as_mainfile(filepath=str(args.out.resolve()), check_existing=False)
+    save_blend(args.out)
     if args.bvh_dir is not None:
         result["bvh"] = write_bvh(motions, plan.characters, args.bvh_dir)
     if args.preview is not None:

@@ -255,6 +255,23 @@ def test_cli_writes_blend_preview_and_bvh(tiny_checkpoint, tmp_path):
     _check_cli_outputs(tmp_path, proc, characters=2, seconds=1.0)
 
 
+@pytest.mark.slow
+def test_cli_never_replaces_an_existing_file_unless_told(tiny_checkpoint, tmp_path):
+    out = tmp_path / "scene.blend"
+    args = ("--character", "a person waves", "--seconds", "1", "--steps", "1", "--precision", "float32",
+            "--checkpoint", str(tiny_checkpoint), "--out", str(out))  # fmt: skip
+    assert _run_cli(tmp_path, *args).returncode == 0
+    first = out.read_bytes()
+    again = _run_cli(tmp_path, *args, "--seed", "5")
+    assert again.returncode == 1
+    assert "already exists; nothing was changed" in again.stderr and "--overwrite" in again.stderr
+    assert out.read_bytes() == first
+    replaced = _run_cli(tmp_path, *args, "--seed", "5", "--overwrite")
+    assert replaced.returncode == 0, replaced.stderr[-2000:]
+    assert out.read_bytes() != first
+    assert sorted(p.name for p in tmp_path.glob("*.blend*")) == ["scene.blend"]  # no backup, no partial
+
+
 DEFAULT_WEIGHTS = REPO / "core" / "weights" / "freemotion_default.safetensors"
 
 
