@@ -153,3 +153,75 @@ def test_real_clips_encode_decode_and_ik_error_per_source(shared_data):
         "\nIK->FK error per source (cm, mean / max):",
         {k: f"{m:.3f} / {x:.3f}" for k, (m, x) in report.items()},
     )
+
+
+# --- bad input in a user's folder: every file kept or listed with its reason ------------------------
+
+
+def _build_folder(folder, out, **kwargs):
+    return build.build(sources.folder_source(folder, **kwargs), out, workers=1, synthetic_pairs=0)
+
+
+def test_files_of_one_name_in_two_folders_stay_two_clips(tmp_path):
+    for sub, seed in (("a", 1), ("b", 2)):
+        (tmp_path / "in" / sub).mkdir(parents=True)
+        write_walk(tmp_path / "in" / sub / "walk.bvh", seed=seed)
+    manifest = _build_folder(tmp_path / "in", tmp_path / "cache")
+    assert sorted(c["id"] for c in manifest["clips"]) == ["user_a__walk", "user_b__walk"]
+
+
+def test_nan_and_too_short_files_are_listed_and_left_out(tmp_path):
+    folder = tmp_path / "in"
+    folder.mkdir()
+    for i in range(3):
+        write_walk(folder / f"walk_{i}.bvh", seed=i)
+    text = write_walk(folder / "broken.bvh", seed=5).read_text().splitlines()
+    text[-3] = " ".join(["nan"] * len(text[-3].split()))
+    (folder / "broken.bvh").write_text("\n".join(text) + "\n")
+    write_walk(folder / "short.bvh", frames=20, fps=60.0)  # 10 frames at 30 fps
+    out = tmp_path / "cache"
+    manifest = _build_folder(folder, out)
+    assert sorted(c["id"] for c in manifest["clips"]) == ["user_walk_0", "user_walk_1", "user_walk_2"]
+    assert "NaN or infinite" in manifest["failures"]["user_broken"]
+    assert "too short" in manifest["failures"]["user_short"]
+    cache = dataset.Cache.load(out)
+    assert np.isfinite(cache.normalizer.mean).all() and np.isfinite(cache.normalizer.std).all()
+
+
+def test_a_folder_of_only_bad_files_says_why_and_writes_nothing(tmp_path, capsys):
+    from core.data.__main__ import main
+
+    folder = tmp_path / "in"
+    folder.mkdir()
+    (folder / "bad.bvh").write_text("HIERARCHY\nROOT Hips\n{\n")
+    assert main(["build", "--folder", str(folder), "--out", str(tmp_path / "cache")]) == 1
+    err = capsys.readouterr().err
+    assert "no usable clip" in err and "user_bad" in err and "Traceback" not in err
+    assert not (tmp_path / "cache" / "manifest.json").exists()
+
+
+def test_identical_clips_share_one_split(tmp_path):
+    folder = tmp_path / "in"
+    folder.mkdir()
+    write_walk(folder / "walk.bvh", seed=3)
+    for i in range(40):
+        (folder / f"copy_{i:02d}.bvh").write_bytes((folder / "walk.bvh").read_bytes())
+    manifest = _build_folder(folder, tmp_path / "cache")
+    assert len(manifest["clips"]) == 41
+    assert {c["split"] for c in manifest["clips"]} == {"train"}  # copies never reach the held-out sets
+
+
+def test_a_lying_frame_time_is_warned_about_and_can_be_overridden(tmp_path):
+    folder = tmp_path / "in"
+    folder.mkdir()
+    path = write_walk(folder / "fast.bvh", frames=600, fps=60.0)
+    text = path.read_text()
+    header = next(line for line in text.splitlines() if line.startswith("Frame Time"))
+    path.write_text(text.replace(header, "Frame Time: 0.00138889"))  # says 720 fps: 12x too fast
+    manifest = _build_folder(folder, tmp_path / "lying")
+    assert "moves faster than a person" in manifest["warnings"]["user_fast"]
+    fixed = _build_folder(folder, tmp_path / "flag", frame_time=1 / 60)
+    assert not fixed["warnings"] and fixed["clips"][0]["frames"] == 299  # 10 s at 30 fps
+    (folder / "fast.json").write_text('{"frame_time": 0.0166667}')
+    sidecar = _build_folder(folder, tmp_path / "sidecar")
+    assert not sidecar["warnings"] and sidecar["clips"][0]["frames"] == 299

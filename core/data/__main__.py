@@ -39,8 +39,12 @@ def print_statistics(manifest: dict) -> None:
             else:
                 print(f"{source:<16}{split:<7}{row['clips']:>7}{row['frames']:>10}{row['minutes']:>9.1f}")
     if manifest.get("failures"):
-        print(f"{len(manifest['failures'])} files could not be read:")
+        print(f"{len(manifest['failures'])} files were left out:")
         for clip_id, why in manifest["failures"].items():
+            print(f"  {clip_id}: {why}")
+    if manifest.get("warnings"):
+        print(f"{len(manifest['warnings'])} clips were kept with a warning:")
+        for clip_id, why in manifest["warnings"].items():
             print(f"  {clip_id}: {why}")
     print(f"build time {manifest['build_seconds']} s")
 
@@ -52,6 +56,12 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--data", type=Path, default=DEFAULT_DATA, help="the shared data folder (../shared/data)")
     b.add_argument("--folder", type=Path, help="instead, any folder of .bvh/.bvh.gz files of your own")
     b.add_argument("--licence", default="as given by the user", help="licence recorded for --folder clips")
+    b.add_argument(
+        "--frame-time",
+        type=float,
+        help="--folder: seconds a frame for every file, instead of their headers (a <name>.json beside "
+        'a file, {"frame_time": ...}, sets one file\'s)',
+    )
     b.add_argument("--out", type=Path, default=DEFAULT_CACHE)
     b.add_argument("--workers", type=int, default=2)
     b.add_argument("--synthetic-pairs", type=int, default=3000)
@@ -65,8 +75,15 @@ def main(argv: list[str] | None = None) -> int:
     from . import build, sources
 
     if args.command == "build":
+        if args.frame_time is not None and not (0 < args.frame_time < 1):
+            print(f"error: --frame-time is seconds a frame (0..1), not {args.frame_time}", file=sys.stderr)
+            return 2
         if args.folder:
-            raws = sources.folder_source(args.folder, args.licence)
+            try:
+                raws = sources.folder_source(args.folder, args.licence, args.frame_time)
+            except ValueError as exc:
+                print(f"error: {exc}", file=sys.stderr)
+                return 2
         else:
             if not args.data.is_dir():
                 print(f"error: no data folder at {args.data} (pass --data or --folder)", file=sys.stderr)
@@ -75,7 +92,11 @@ def main(argv: list[str] | None = None) -> int:
         if not raws:
             print("error: no BVH files found", file=sys.stderr)
             return 2
-        manifest = build.build(raws, args.out, args.workers, args.synthetic_pairs, progress=progress_bar)
+        try:
+            manifest = build.build(raws, args.out, args.workers, args.synthetic_pairs, progress=progress_bar)
+        except build.BuildError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
         print_statistics(manifest)
         size = sum(f.stat().st_size for f in args.out.glob("*") if f.is_file())
         print(f"cache {args.out} ({size / 1e6:.1f} MB)")

@@ -38,10 +38,16 @@ def _rank(clip_id: str) -> float:
     return int(hashlib.sha1(clip_id.encode()).hexdigest()[:8], 16) / 0xFFFFFFFF
 
 
+class BuildError(ValueError):
+    """The cache cannot be built at all (every file failed); the message lists why."""
+
+
 def assign_splits(clips: list[dict]) -> None:
     """Deterministic split by clip, stratified per source: within each source clips are ordered by
     a hash of their id; the first 5 % (at least one) are test, the next 5 % (at least one) val.
-    Sources with fewer than five clips go to train whole."""
+    Sources with fewer than five clips go to train whole. Clips of one ``digest`` (identical
+    motion) that would fall into different splits all go to train, so no copy of a held-out clip
+    is trained on."""
     by_source: dict[str, list[dict]] = {}
     for c in clips:
         by_source.setdefault(c["source"], []).append(c)
@@ -49,20 +55,53 @@ def assign_splits(clips: list[dict]) -> None:
         group.sort(key=lambda c: _rank(c["id"]))
         n = len(group)
         cut = max(1, round(0.05 * n)) if n >= 5 else 0
+        splits: dict[str, set[str]] = {}
         for i, c in enumerate(group):
             c["split"] = "test" if i < cut else "val" if i < 2 * cut else "train"
+            splits.setdefault(c.get("digest", c["id"]), set()).add(c["split"])
+        for c in group:
+            if len(splits[c.get("digest", c["id"])]) > 1:
+                c["split"] = "train"
+
+
+# Faster than any human moves (m/s): a clip whose pelvis or any joint goes faster is most likely
+# read at the wrong frame rate (a header that lies about its Frame Time).
+PLAUSIBLE_PELVIS_SPEED = 12.0
+PLAUSIBLE_JOINT_SPEED = 40.0
 
 
 def load_positions(
-    path: Path, skip_frames: int = 0, joint_map: joint_maps.JointMap | None = None
+    path: Path,
+    skip_frames: int = 0,
+    joint_map: joint_maps.JointMap | None = None,
+    frame_time: float | None = None,
 ) -> np.ndarray:
     """Any BVH -> [T, 22, 3] metres, Y up, 30 fps (resampled by time). Files of unknown unit are
-    scaled to a standing height of ``joint_maps.DEFAULT_HEIGHT``."""
-    clip = bvh.read(path)
+    scaled to a standing height of ``joint_maps.DEFAULT_HEIGHT``. ``frame_time`` overrides the
+    file's header. A file holding NaN or infinite values is refused."""
+    clip = bvh.read(path, frame_time=frame_time)
+    if not np.isfinite(clip.motion).all():
+        bad = int((~np.isfinite(clip.motion)).any(axis=1).sum())
+        raise ValueError(f"{path.name}: {bad} frames hold NaN or infinite values")
     jmap = joint_map or joint_maps.detect(clip)
     positions, names = joint_maps.source_positions(clip)
     pos = jmap.model_positions(positions[skip_frames:], names)
     return motion.resample(pos, clip.fps, layout.FPS)
+
+
+def implausible_speed(pos: np.ndarray) -> str | None:
+    """Why a clip [T, 22, 3] at 30 fps moves faster than a person can, or None."""
+    if len(pos) < 2:
+        return None
+    pelvis = float(np.linalg.norm(np.diff(pos[:, 0, [0, 2]], axis=0), axis=-1).max()) * layout.FPS
+    joint = float(np.linalg.norm(np.diff(pos, axis=0), axis=-1).max()) * layout.FPS
+    if pelvis > PLAUSIBLE_PELVIS_SPEED or joint > PLAUSIBLE_JOINT_SPEED:
+        return (
+            f"moves faster than a person (pelvis {pelvis:.1f} m/s, fastest joint {joint:.1f} m/s at "
+            "the file's frame time); if its Frame Time header is wrong, give the right one "
+            "(--frame-time, or a .json beside the file)"
+        )
+    return None
 
 
 def _part_path(parts: Path, raw: RawClip) -> Path:
@@ -74,15 +113,17 @@ def process_clip(raw: RawClip, parts: Path) -> Path:
     out = _part_path(parts, raw)
     if out.exists():
         return out
-    pos = load_positions(raw.path, raw.skip_frames)
+    pos = load_positions(raw.path, raw.skip_frames, frame_time=raw.frame_time)
     if raw.partner is not None:
-        other = load_positions(raw.partner, raw.skip_frames)
+        other = load_positions(raw.partner, raw.skip_frames, frame_time=raw.frame_time)
         n = min(len(pos), len(other))
         # Both people share one scale (the lead's) so their distances stay real.
         lead, follow = motion.encode_pair(pos[:n], other[:n])[:2]
         tensors = {"features": lead, "partner": follow}
     else:
         tensors = {"features": motion.encode(pos)[0]}
+    if not all(np.isfinite(v).all() for v in tensors.values()):
+        raise ValueError(f"{raw.path.name}: the encoded motion is not finite")
     tmp = out.with_suffix(".tmp")
     save_file({k: np.ascontiguousarray(v, dtype=np.float32) for k, v in tensors.items()}, str(tmp))
     tmp.rename(out)
@@ -161,15 +202,22 @@ def build(
                 if progress:
                     progress(i + 1, len(todo))
 
-    blocks, clips, cursor = [], [], 0
+    blocks, clips, cursor, warnings = [], [], 0, {}
     for raw in raws:
         part = _part_path(parts, raw)
         if not part.exists():
+            failures.setdefault(raw.clip_id, "could not be read")
             continue
         tensors = load_file(str(part))
         feats = tensors["features"]
         if len(feats) < layout.MIN_FRAMES - 1:
+            failures[raw.clip_id] = (
+                f"too short: {len(feats) + 1} frames at 30 fps, at least {layout.MIN_FRAMES} are needed"
+            )
             continue
+        why = implausible_speed(motion.positions_from_features(feats))
+        if why:
+            warnings[raw.clip_id] = why
         entry = {
             "id": raw.clip_id,
             "source": raw.source,
@@ -179,6 +227,8 @@ def build(
             "texts": raw.texts,
             "licence": raw.licence,
             "synthetic": False,
+            # Identical motions (one file copied under two names) must share a split.
+            "digest": hashlib.sha1(np.ascontiguousarray(feats).tobytes()).hexdigest()[:16],
         }
         if raw.source == "bandai-namco":
             entry["content"] = raw.clip_id.split("_")[1]
@@ -194,6 +244,9 @@ def build(
             cursor += len(feats)
         clips.append(entry)
 
+    if not clips:
+        reasons = "; ".join(f"{k}: {v}" for k, v in failures.items()) or "no clips were given"
+        raise BuildError(f"no usable clip, so no cache was written ({reasons})")
     assign_splits(clips)
     features = np.concatenate(blocks).astype(np.float32)
     train_rows = [
@@ -213,6 +266,7 @@ def build(
         "clips": clips,
         "synthetic_pairs": _synthetic_pairs(clips, synthetic_pairs, seed),
         "failures": failures,
+        "warnings": warnings,
         "licences": sorted({c["licence"] for c in clips}),
         "build_seconds": round(time.time() - start, 1),
     }

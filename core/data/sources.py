@@ -28,6 +28,7 @@ class RawClip:
     texts: list[str]
     licence: str
     skip_frames: int = 0  # leading frames that are not motion (CMU's prepended T-pose)
+    frame_time: float | None = None  # seconds a frame, where the file's own header is wrong
     partner: Path | None = None  # the other person's file, for synchronised two-person captures
     partner_texts: list[str] = field(default_factory=list)
     interaction_texts: list[str] = field(default_factory=list)
@@ -87,16 +88,39 @@ def salsa_source(root: Path) -> list[RawClip]:
     return clips
 
 
-def folder_source(root: Path, licence: str = "as given by the user") -> list[RawClip]:
-    """Any folder of .bvh / .bvh.gz files; the text is the file name's words (or a .txt beside it)."""
+def folder_source(
+    root: Path, licence: str = "as given by the user", frame_time: float | None = None
+) -> list[RawClip]:
+    """Any folder of .bvh / .bvh.gz files; the text is the file name's words (or a .txt beside it).
+
+    A clip's id is its path below ``root`` (``a/walk.bvh`` -> ``user_a__walk``), so files of the
+    same name in different folders stay two clips. ``frame_time`` overrides every file's header;
+    a ``<name>.json`` beside a file with ``{"frame_time": 0.008333}`` overrides that file's."""
     clips = []
     for bvh in sorted([*root.rglob("*.bvh"), *root.rglob("*.bvh.gz")]):
         stem = bvh.name.removesuffix(".gz").removesuffix(".bvh")
         txt = bvh.with_name(stem + ".txt")
         texts = [t.strip() for t in txt.read_text().splitlines() if t.strip()] if txt.exists() else []
         texts = texts or [re.sub(r"[_\-]+", " ", stem).strip()]
-        clips.append(RawClip(f"user_{stem}", "user", bvh, texts, licence))
+        folder = bvh.parent.relative_to(root).parts
+        clip_id = "user_" + "__".join([*folder, stem])
+        clips.append(
+            RawClip(clip_id, "user", bvh, texts, licence, frame_time=_frame_time(bvh, stem, frame_time))
+        )
     return clips
+
+
+def _frame_time(bvh: Path, stem: str, default: float | None) -> float | None:
+    sidecar = bvh.with_name(stem + ".json")
+    if not sidecar.exists():
+        return default
+    try:
+        value = json.loads(sidecar.read_text()).get("frame_time", default)
+    except (json.JSONDecodeError, AttributeError) as exc:
+        raise ValueError(f"{sidecar}: not a JSON object with a frame_time ({exc})") from exc
+    if value is not None and not (isinstance(value, int | float) and 0 < value < 1):
+        raise ValueError(f"{sidecar}: frame_time must be seconds per frame (0..1), not {value!r}")
+    return value
 
 
 def shared_sources(data_root: Path) -> list[RawClip]:
