@@ -65,31 +65,82 @@ def leads_with_left(text: str) -> bool:
     return bool(m) and m.group(1).lower() == "left"
 
 
+MAX_SEED = 2**31 - 1  # what Blender's integer fields hold
+MAX_PATH_SPEED = 10.0  # m/s: faster than a sprinting person (about 8 m/s)
+
+
+def _integer(value, what: str, lo: int, hi: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise InvalidInput(f"{what} must be a whole number, not {value!r}.")
+    if not lo <= value <= hi:
+        raise InvalidInput(f"{what} must be between {lo} and {hi}, not {value}.")
+
+
+def _number(value, what: str, lo: float, hi: float) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise InvalidInput(f"{what} must be a number, not {value!r}.")
+    if not (np.isfinite(value) and lo <= value <= hi):
+        raise InvalidInput(f"{what} must be between {lo:g} and {hi:g}, not {value}.")
+
+
+def path_speed(path: np.ndarray) -> float:
+    """Fastest ground speed (m/s at 30 fps) a path [T, 2] asks for between its controlled frames
+    (rows of NaN are free; way-points are reached at the speed of the straight line between them)."""
+    frames = np.flatnonzero(np.isfinite(path).all(axis=1))
+    if len(frames) < 2:
+        return 0.0
+    step = np.linalg.norm(np.diff(path[frames], axis=0), axis=1) / np.diff(frames)
+    return float(step.max() * layout.FPS)
+
+
 def validate(request: SceneRequest) -> None:
-    """Every problem a user can fix, found before any work starts."""
+    """Every problem a user can fix, found before any work starts: each number finite, in range
+    and of the right kind, so nothing downstream ever sees NaN or an overflow."""
     if not request.people:
         raise InvalidInput("Add at least one character to generate.")
     s = request.settings
-    if not 1 <= s.steps <= 1000:
-        raise InvalidInput(f"Sampling steps must be between 1 and 1000, not {s.steps}.")
-    if not 0.0 <= s.min_distance <= 10.0:
-        raise InvalidInput(f"The distance kept between people must be 0-10 m, not {s.min_distance:g}.")
+    _integer(s.steps, "Sampling steps", 1, 1000)
+    _integer(s.seed, "The seed", 0, MAX_SEED)
+    _number(s.guidance_scale, "The guidance scale", 0.0, 20.0)
+    _number(s.eta, "DDIM eta", 0.0, 1.0)
+    _number(s.control_strength, "The path strength", 0.0, 10.0)
+    _number(s.min_distance, "The distance kept between people (m)", 0.0, 10.0)
     if s.precision not in PRECISIONS:
         raise InvalidInput(f"Precision must be one of {', '.join(PRECISIONS)}, not {s.precision!r}.")
     for k, p in enumerate(request.people, 1):
-        if not p.text or not p.text.strip():
+        if not isinstance(p.text, str) or not p.text.strip():
             raise InvalidInput(f"Character {k} has no prompt: type what they should do.")
+        if isinstance(p.frames, bool) or not isinstance(p.frames, int | np.integer):
+            raise InvalidInput(
+                f"Character {k}: the length must be a whole number of frames, not {p.frames!r}."
+            )
         if not MIN_FRAMES <= p.frames <= MAX_FRAMES:
             raise InvalidInput(
-                f"Character {k}: length {p.frames / layout.FPS:.1f} s is outside "
+                f"Character {k}: length {p.frames / layout.FPS:.1f} s ({p.frames} frames) is outside "
                 f"{MIN_SECONDS:.0f}-{MAX_SECONDS:.0f} s."
             )
+        if p.seed is not None:
+            _integer(p.seed, f"Character {k}: the seed", 0, MAX_SEED)
+        if p.placement is not None:
+            for name in ("x", "z", "heading"):
+                _number(getattr(p.placement, name), f"Character {k}: the start {name}", -1e5, 1e5)
         if p.path is not None:
             path = np.asarray(p.path, dtype=np.float64)
             if path.shape != (p.frames, 2):
                 raise InvalidInput(f"Character {k}: path must have one (x, z) row per frame ({p.frames}).")
+            if np.isinf(path).any() or (np.isnan(path).any(axis=1) & ~np.isnan(path).all(axis=1)).any():
+                raise InvalidInput(
+                    f"Character {k}: the path has points at infinity or half-given points; "
+                    "a free frame is one whose x and z are both NaN."
+                )
             if not np.isfinite(path).all(axis=1).any():
                 raise InvalidInput(f"Character {k}: the path has no usable points.")
+            speed = path_speed(path)
+            if speed > MAX_PATH_SPEED:
+                raise InvalidInput(
+                    f"Character {k}: the path asks for {speed:.1f} m/s, faster than a person can move "
+                    f"(at most {MAX_PATH_SPEED:g} m/s): make the character longer or the path shorter."
+                )
 
 
 def _world(placement: Placement | None) -> tuple[np.ndarray, np.ndarray]:

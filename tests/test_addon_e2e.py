@@ -138,6 +138,31 @@ def test_worker_thread_reports_progress_and_cancels(extension_zip, tiny_checkpoi
     assert r["unchanged"] is True
 
 
+BAD_NUMBERS = (
+    SCENE
+    + """
+before = data_counts()
+fm.sampler.guidance_scale = float("nan")  # what a script can set; the field's soft range cannot stop it
+try:
+    RESULT["result"] = sorted(bpy.ops.freemotion.generate('EXEC_DEFAULT'))
+except RuntimeError as exc:
+    RESULT["result"] = str(exc)
+RESULT["status"] = bpy.context.window_manager.freemotion_status.message
+RESULT["unchanged"] = data_counts() == before
+RESULT["targets"] = [c.target.name if c.target else None for c in fm.characters]
+"""
+)
+
+
+@pytest.mark.slow
+def test_a_nan_setting_is_refused_and_nothing_is_created(extension_zip, tiny_checkpoint, tmp_path):
+    body = f"ZIP = {str(extension_zip)!r}\nCHECKPOINT = {str(tiny_checkpoint)!r}\ninstall(ZIP)\n"
+    r = run_bpy(body + BAD_NUMBERS, tmp_path)
+    assert "guidance scale must be between" in (r["result"] + r["status"]), r
+    assert r["unchanged"] is True
+    assert r["targets"] == ["Existing", None]
+
+
 ROLLBACK = """
 install(ZIP)
 core_motion = sys.modules[EXTENSION_MODULE + "._core"].load("motion")

@@ -110,6 +110,46 @@ def test_bad_input_gets_a_clear_error(tiny_checkpoint, people, message):
         generate.generate_scene(SceneRequest(people), tiny_checkpoint)
 
 
+def _km_path(frames=120):
+    return np.stack([np.linspace(0, 1000, frames), np.zeros(frames)], -1)
+
+
+def _with(path_rows):
+    path = np.stack([np.linspace(0, 1, 60), np.zeros(60)], -1)
+    for row, value in path_rows.items():
+        path[row] = value
+    return [PersonSpec("a person walks", 60, path=path)]
+
+
+@pytest.mark.parametrize(
+    "people, settings, message",
+    [
+        ([PersonSpec("a person walks", 45.7)], {}, "whole number of frames"),
+        ([PersonSpec("a person walks", 60, seed=2**70)], {}, "seed must be between"),
+        ([PersonSpec("a person walks", 60)], {"seed": -1}, "seed must be between"),
+        ([PersonSpec("a person walks", 60)], {"steps": 20.5}, "Sampling steps must be a whole number"),
+        ([PersonSpec("a person walks", 60)], {"guidance_scale": float("nan")}, "guidance scale"),
+        ([PersonSpec("a person walks", 60)], {"eta": float("inf")}, "eta"),
+        ([PersonSpec("a person walks", 60)], {"control_strength": -1.0}, "path strength"),
+        ([PersonSpec("a person walks", 60, placement=Placement(x=float("nan")))], {}, "start x"),
+        (_with({5: [np.inf, 0.0]}), {}, "points at infinity"),
+        (_with({5: [np.nan, 0.0]}), {}, "half-given"),
+        ([PersonSpec("a person walks", 120, path=_km_path())], {}, r"asks for 252\.1 m/s"),
+    ],
+)
+def test_every_number_is_checked_before_any_work(tiny_checkpoint, people, settings, message):
+    request = SceneRequest(people, settings=SamplerSettings(**settings))
+    with pytest.raises(InvalidInput, match=message):
+        generate.generate_scene(request, tiny_checkpoint)
+
+
+def test_sparse_way_points_are_judged_by_the_straight_line_between_them():
+    path = np.full((120, 2), np.nan)
+    path[0], path[119] = [0.0, 0.0], [10.0, 0.0]  # 10 m in 119 frames: 2.5 m/s
+    assert generate.path_speed(path) == pytest.approx(10 / 119 * 30)
+    generate.validate(SceneRequest([PersonSpec("a person walks", 120, path=path)]))
+
+
 def test_placement_of_the_first_person_moves_the_scene(tiny_checkpoint):
     base = generate.generate_scene(request(2), tiny_checkpoint)
     req = request(2)
