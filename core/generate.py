@@ -291,9 +291,13 @@ class Generator:
                 if k > 0 and spec.placement is not None and signal is None:  # a path wins
                     feats = self._place(feats, spec.placement, R_world, t_world)
                 generated.append(feats)
-        return [
+        out = [
             self._to_world(f, spec.text, R_world, t_world) for f, spec in zip(generated, people, strict=True)
         ]
+        shared = [f"The interaction text: {w}." for w in self.encoder.warnings(request.interaction_text)]
+        for k, (person, spec) in enumerate(zip(out, people, strict=True), 1):
+            person.warnings = [f"Character {k}: {w}." for w in self.encoder.warnings(spec.text)] + shared
+        return out
 
     @staticmethod
     def _place(feats: np.ndarray, placement: Placement, R_world, t_world) -> np.ndarray:

@@ -91,6 +91,9 @@ class PersonMotion:
     contacts: np.ndarray
     offsets: np.ndarray
     fps: int = 30
+    # What of the request was not followed as asked (a prompt cut or mostly unknown to the text
+    # encoder), in words to show the user; empty when everything was read.
+    warnings: list[str] = field(default_factory=list)
 
 
 # progress(person_index, person_count, step, step_count); person_index counts from 0.

@@ -94,6 +94,16 @@ def check_args(args: argparse.Namespace) -> None:
         raise core_scene.InvalidInput(f"--guidance must be between 0 and 20, not {args.guidance:g}.")
     if args.out.suffix.lower() != ".blend":
         raise core_scene.InvalidInput(f"--out must name a .blend file, not {args.out}.")
+    if args.checkpoint is not None:
+        from ._core import load
+
+        weights, config = load("model.checkpoint").paths(args.checkpoint)
+        missing = [str(p) for p in (weights, config) if not p.is_file()]
+        if missing:
+            raise core_scene.InvalidInput(
+                f"--checkpoint {args.checkpoint}: {' and '.join(missing)} not found (a checkpoint is "
+                "a .safetensors file with its .json beside it)."
+            )
     for flag, path in (("--out", args.out), ("--preview", args.preview)):
         if path is not None and path.exists() and not args.overwrite:
             raise core_scene.InvalidInput(
@@ -316,6 +326,7 @@ def generate(args: argparse.Namespace) -> dict:
     )
     add_camera_and_light(scene, motions)
     result = {"summary": summary, "blend": args.out.resolve()}
+    result["warnings"] = list(dict.fromkeys(w for m in motions for w in m.warnings))
     save_blend(args.out)
     if args.bvh_dir is not None:
         result["bvh"] = write_bvh(motions, plan.characters, args.bvh_dir)
@@ -352,6 +363,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         # Registered classes must go before the interpreter exits (bpy 4.5 as a module hangs otherwise).
         freemotion_blender.unregister()
+    for warning in result["warnings"]:
+        print(f"freemotion: warning: {warning}", file=sys.stderr)
     print(f"freemotion: {result['summary']}")
     print(f"freemotion: saved {result['blend']}")
     for path in result.get("bvh", []):

@@ -129,7 +129,12 @@ class FREEMOTION_OT_generate(bpy.types.Operator):
             summary = generation.apply(context, plan, motions)
         except Exception as exc:
             return self._fail(context, describe(exc, "Keying the motion"))
-        self.report({"INFO"}, summary)
+        warnings = list(dict.fromkeys(w for m in motions for w in getattr(m, "warnings", ())))
+        if warnings:  # generated, but not all of the prompt was read: say so where the user looks
+            summary = f"{summary} {' '.join(warnings)}"
+            self.report({"WARNING"}, summary)
+        else:
+            self.report({"INFO"}, summary)
         _set_status(context, summary)
         return {"FINISHED"}
 

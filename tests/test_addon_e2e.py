@@ -150,17 +150,24 @@ except RuntimeError as exc:
 RESULT["status"] = bpy.context.window_manager.freemotion_status.message
 RESULT["unchanged"] = data_counts() == before
 RESULT["targets"] = [c.target.name if c.target else None for c in fm.characters]
+fm.sampler.guidance_scale = 3.5
+fm.characters[1].prompt = "😀😀😀"
+RESULT["emoji"] = sorted(bpy.ops.freemotion.generate('EXEC_DEFAULT'))
+RESULT["emoji_status"] = bpy.context.window_manager.freemotion_status.message
 """
 )
 
 
 @pytest.mark.slow
-def test_a_nan_setting_is_refused_and_nothing_is_created(extension_zip, tiny_checkpoint, tmp_path):
+def test_a_nan_setting_is_refused_and_an_unread_prompt_is_reported(extension_zip, tiny_checkpoint, tmp_path):
     body = f"ZIP = {str(extension_zip)!r}\nCHECKPOINT = {str(tiny_checkpoint)!r}\ninstall(ZIP)\n"
     r = run_bpy(body + BAD_NUMBERS, tmp_path)
     assert "guidance scale must be between" in (r["result"] + r["status"]), r
     assert r["unchanged"] is True
     assert r["targets"] == ["Existing", None]
+    # Generated, but the panel says that the second prompt was not read.
+    assert r["emoji"] == ["FINISHED"] and r["emoji_status"].startswith("Keyed 2 characters")
+    assert "Character 2: most of the prompt is unknown to the text encoder" in r["emoji_status"]
 
 
 ROLLBACK = """
@@ -295,6 +302,11 @@ def test_cli_never_replaces_an_existing_file_unless_told(tiny_checkpoint, tmp_pa
     assert replaced.returncode == 0, replaced.stderr[-2000:]
     assert out.read_bytes() != first
     assert sorted(p.name for p in tmp_path.glob("*.blend*")) == ["scene.blend"]  # no backup, no partial
+    missing = _run_cli(tmp_path, *args[:-4], "--checkpoint", str(tmp_path / "none.safetensors"),
+                       "--out", str(tmp_path / "other.blend"))  # fmt: skip
+    assert (
+        missing.returncode == 1 and "--checkpoint" in missing.stderr and "Preferences" not in missing.stderr
+    )
 
 
 DEFAULT_WEIGHTS = REPO / "core" / "weights" / "freemotion_default.safetensors"

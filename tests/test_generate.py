@@ -227,3 +227,18 @@ def test_prompts_leading_with_left_are_generated_as_mirror_images(tiny_checkpoin
         [PersonSpec("waves with the left hand", 30)], settings=SamplerSettings(mirror_left_prompts=False)
     )
     assert not np.allclose(generate.generate_scene(off, tiny_checkpoint)[0].positions, left[0].positions)
+
+
+def test_prompts_the_encoder_cannot_read_come_back_with_a_warning(tiny_checkpoint):
+    people = [PersonSpec("😀😀😀", 30), PersonSpec("wave " * 300, 30), PersonSpec("a person waves", 30)]
+    out = generate.generate_scene(SceneRequest(people, settings=SamplerSettings(steps=1)), tiny_checkpoint)
+    assert len(out[0].warnings) == 1 and "unknown to the text encoder" in out[0].warnings[0]
+    assert out[0].warnings[0].startswith("Character 1:")
+    assert (
+        len(out[1].warnings) == 1 and "longer than the text encoder reads (256 tokens)" in out[1].warnings[0]
+    )
+    assert out[2].warnings == []
+    shared = generate.generate_scene(
+        SceneRequest(people[2:], "человек машет рукой", SamplerSettings(steps=1)), tiny_checkpoint
+    )
+    assert shared[0].warnings[0].startswith("The interaction text: most of the prompt is unknown")
