@@ -19,10 +19,10 @@ taskset -c 1 $PY -m core.train --stage 1 --out runs/stage1 "${INIT1[@]}" --frame
     --steps ${STAGE1_STEPS:-8500} --minutes ${STAGE1_MINUTES:-100} --batch-size 32 --lr 2e-4 --warmup 500 \
     --balance 0.5 --save-minutes 4 --threads $T --resume >> runs/stage1.out 2>&1
 taskset -c 0 $PY -m core.train --stage 2 --out runs/stage2 --init runs/stage1/last.safetensors \
-    --steps ${STAGE2_STEPS:-2000} --minutes ${STAGE2_MINUTES:-30} --batch-size 16 --max-frames 200 --lr 1e-4 \
+    --steps ${STAGE2_STEPS:-1500} --minutes ${STAGE2_MINUTES:-25} --batch-size 16 --max-frames 200 --lr 1e-4 \
     --warmup 100 --threads $T --resume >> runs/stage2.out 2>&1 &
 taskset -c 1 $PY -m core.train --stage 3 --out runs/stage3 --init runs/stage1/last.safetensors \
-    --steps ${STAGE3_STEPS:-2000} --minutes ${STAGE3_MINUTES:-30} --batch-size 16 --lr 2e-4 --warmup 100 \
+    --steps ${STAGE3_STEPS:-1500} --minutes ${STAGE3_MINUTES:-25} --batch-size 16 --lr 2e-4 --warmup 100 \
     --balance 0.5 --threads $T --resume >> runs/stage3.out 2>&1 &
 wait
 $PY -m core.export runs/stage2/last.safetensors --control-from runs/stage3/last.safetensors
