@@ -65,10 +65,16 @@ class FREEMOTION_PG_character(bpy.types.PropertyGroup):
     )
     seconds: FloatProperty(
         name="Length",
-        description="Length of the generated motion in seconds",
+        description=(
+            f"Length of the generated motion in seconds ({core_scene.MIN_SECONDS:g}-"
+            f"{core_scene.MAX_SECONDS:g} s; Generate refuses other lengths instead of changing them)"
+        ),
         default=4.0,
-        min=core_scene.MIN_SECONDS,
-        max=core_scene.MAX_SECONDS,
+        # Not clamped: a typed 60 s must be refused with a message, not silently become 10 s.
+        min=0.0,
+        max=3600.0,
+        soft_min=core_scene.MIN_SECONDS,
+        soft_max=core_scene.MAX_SECONDS,
         step=50,
         precision=1,
         subtype="TIME_ABSOLUTE",

@@ -151,6 +151,17 @@ RESULT["status"] = bpy.context.window_manager.freemotion_status.message
 RESULT["unchanged"] = data_counts() == before
 RESULT["targets"] = [c.target.name if c.target else None for c in fm.characters]
 fm.sampler.guidance_scale = 3.5
+lengths = {}
+for seconds in (0.01, 60.0):
+    fm.characters[1].seconds = seconds
+    try:
+        bpy.ops.freemotion.generate('EXEC_DEFAULT')
+    except RuntimeError:
+        pass
+    lengths[seconds] = [fm.characters[1].seconds, bpy.context.window_manager.freemotion_status.message]
+RESULT["lengths"] = lengths
+RESULT["unchanged_after_lengths"] = data_counts() == before
+fm.characters[1].seconds = 1.5
 fm.characters[1].prompt = "😀😀😀"
 RESULT["emoji"] = sorted(bpy.ops.freemotion.generate('EXEC_DEFAULT'))
 RESULT["emoji_status"] = bpy.context.window_manager.freemotion_status.message
@@ -165,6 +176,10 @@ def test_a_nan_setting_is_refused_and_an_unread_prompt_is_reported(extension_zip
     assert "guidance scale must be between" in (r["result"] + r["status"]), r
     assert r["unchanged"] is True
     assert r["targets"] == ["Existing", None]
+    # Lengths the field does not clamp: kept as typed, refused with the range.
+    for seconds, (kept, message) in r["lengths"].items():
+        assert kept == pytest.approx(float(seconds)) and "is outside 1-10 s" in message, message
+    assert r["unchanged_after_lengths"] is True
     # Generated, but the panel says that the second prompt was not read.
     assert r["emoji"] == ["FINISHED"] and r["emoji_status"].startswith("Keyed 2 characters")
     assert "Character 2: most of the prompt is unknown to the text encoder" in r["emoji_status"]
