@@ -33,7 +33,7 @@ for group in groups:
 RESULT["undocumented"] = undocumented
 RESULT["checked"] = [f"{g.__name__}.{p.identifier}" for g in groups for p in g.bl_rna.properties]
 props = properties.FREEMOTION_PG_character.bl_rna.properties
-RESULT["seconds_range"] = [props["seconds"].hard_min, props["seconds"].hard_max]
+RESULT["seconds_range"] = [props["seconds"].soft_min, props["seconds"].soft_max]
 RESULT["target_type"] = props["target"].fixed_type.identifier
 c = bpy.context.scene.freemotion.characters.add()
 c.seconds = 60.0
@@ -48,7 +48,7 @@ RESULT["steps_range"] = [sampler["steps"].hard_min, sampler["steps"].hard_max]
 def test_every_property_has_a_name_a_description_and_a_range(extension_zip, tmp_path):
     result = run_bpy(f"ZIP = {str(extension_zip)!r}\n" + PROPERTIES, tmp_path)
     assert len(result["checked"]) >= 20 and result["undocumented"] == []
-    assert result["seconds_range"] == [1.0, 10.0]
+    assert result["seconds_range"] == [1.0, 10.0]  # the slider; typed values outside are refused, not clamped
     assert result["clamped"] == 10.0 and result["clamped_low"] == 1.0
     assert result["target_type"] == "Object"
     assert result["steps_range"] == [1, 1000]
