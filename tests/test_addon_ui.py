@@ -37,9 +37,9 @@ RESULT["seconds_range"] = [props["seconds"].soft_min, props["seconds"].soft_max]
 RESULT["target_type"] = props["target"].fixed_type.identifier
 c = bpy.context.scene.freemotion.characters.add()
 c.seconds = 60.0
-RESULT["clamped"] = c.seconds
+RESULT["typed"] = c.seconds
 c.seconds = 0.1
-RESULT["clamped_low"] = c.seconds
+RESULT["typed_low"] = c.seconds
 sampler = properties.FREEMOTION_PG_sampler.bl_rna.properties
 RESULT["steps_range"] = [sampler["steps"].hard_min, sampler["steps"].hard_max]
 """
@@ -49,7 +49,8 @@ def test_every_property_has_a_name_a_description_and_a_range(extension_zip, tmp_
     result = run_bpy(f"ZIP = {str(extension_zip)!r}\n" + PROPERTIES, tmp_path)
     assert len(result["checked"]) >= 20 and result["undocumented"] == []
     assert result["seconds_range"] == [1.0, 10.0]  # the slider; typed values outside are refused, not clamped
-    assert result["clamped"] == 10.0 and result["clamped_low"] == 1.0
+    # Kept as typed (Generate refuses them with the range; test_addon_e2e), never silently changed.
+    assert result["typed"] == 60.0 and abs(result["typed_low"] - 0.1) < 1e-6
     assert result["target_type"] == "Object"
     assert result["steps_range"] == [1, 1000]
 
