@@ -237,7 +237,38 @@ class FREEMOTION_OT_cancel(bpy.types.Operator):
         return {"FINISHED"}
 
 
-classes = (FREEMOTION_OT_generate, FREEMOTION_OT_cancel)
+def unused_actions() -> list:
+    """Actions FreeMotion wrote (they carry ``freemotion_keys``) that nothing uses any more: no
+    object, NLA strip or other datablock, only the fake user each run gives the take it replaces."""
+    return [a for a in bpy.data.actions if "freemotion_keys" in a and a.users - int(a.use_fake_user) == 0]
+
+
+class FREEMOTION_OT_remove_unused_actions(bpy.types.Operator):
+    """Delete the earlier FreeMotion takes that no rig uses any more (each run keeps the replaced
+    take with a fake user); actions you made yourself are never touched"""
+
+    bl_idname = "freemotion.remove_unused_actions"
+    bl_label = "Remove Unused Takes"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        if running():
+            cls.poll_message_set("A generation is running")
+            return False
+        return True
+
+    def execute(self, context):
+        unused = unused_actions()
+        for action in unused:
+            bpy.data.actions.remove(action)
+        message = f"Removed {len(unused)} unused FreeMotion take{'s' if len(unused) != 1 else ''}"
+        self.report({"INFO"}, message)
+        _set_status(context, message)
+        return {"FINISHED"}
+
+
+classes = (FREEMOTION_OT_generate, FREEMOTION_OT_cancel, FREEMOTION_OT_remove_unused_actions)
 
 
 def unregister_jobs() -> None:

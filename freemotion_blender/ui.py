@@ -10,7 +10,7 @@ import bpy
 from bpy.props import EnumProperty
 
 from . import preferences, properties
-from .operators import FREEMOTION_OT_cancel, FREEMOTION_OT_generate
+from .operators import FREEMOTION_OT_cancel, FREEMOTION_OT_generate, FREEMOTION_OT_remove_unused_actions
 
 
 def _settings(context):
@@ -220,6 +220,7 @@ class FREEMOTION_PT_main(bpy.types.Panel):
             row = col.row()
             row.alert = status.is_error
             row.label(text=status.message, icon="ERROR" if status.is_error else "INFO")
+        col.operator(FREEMOTION_OT_remove_unused_actions.bl_idname, icon="TRASH")
 
 
 class FREEMOTION_PT_sampler(bpy.types.Panel):

@@ -236,6 +236,19 @@ generation.apply(bpy.context, again, [good, made_up_motion(30, 2.0)])
 RESULT["second_run_objects"] = data_counts()["objects"] - after["objects"]
 RESULT["second_run_new_actions"] = [r.animation_data.action != a for r, a in zip(rigs, first_actions)]
 RESULT["first_takes_kept"] = [a.name in bpy.data.actions and a.use_fake_user for a in first_actions]
+
+# The earlier takes can be removed in one click; the user's own actions and the current takes stay.
+own = bpy.data.actions.new("My own take")
+own.use_fake_user = True
+current = [r.animation_data.action.name for r in rigs]
+first_names = [a.name for a in first_actions]
+RESULT["purge"] = sorted(bpy.ops.freemotion.remove_unused_actions())
+RESULT["purge_status"] = bpy.context.window_manager.freemotion_status.message
+RESULT["after_purge"] = {
+    "first_gone": [n not in bpy.data.actions for n in first_names],
+    "current_kept": [n in bpy.data.actions for n in current],
+    "own_kept": "My own take" in bpy.data.actions,
+}
 """
 
 
@@ -248,6 +261,8 @@ def test_keying_is_all_or_nothing_and_keeps_earlier_takes(extension_zip, tmp_pat
     assert r["rigs"] == ["ARMATURE", "ARMATURE"]
     assert r["second_run_targets"] == [True, True] and r["second_run_objects"] == 0
     assert r["second_run_new_actions"] == [True, True] and r["first_takes_kept"] == [True, True]
+    assert r["purge"] == ["FINISHED"] and r["purge_status"] == "Removed 2 unused FreeMotion takes"
+    assert r["after_purge"] == {"first_gone": [True, True], "current_kept": [True, True], "own_kept": True}
 
 
 def _run_cli(tmp_path, *args, timeout=600):
