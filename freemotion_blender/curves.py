@@ -15,6 +15,7 @@ import numpy as np
 from ._core import layout
 
 MIN_LENGTH = 1e-4  # metres on the ground
+FAR = 1e7  # metres: a curve point beyond this is a typed infinity, not a place to walk to
 
 
 def _to_ground(world: np.ndarray) -> np.ndarray:
@@ -69,6 +70,12 @@ def curve_points(obj, depsgraph=None) -> np.ndarray:
         )
     if len(obj.data.splines) == 0:
         raise ValueError(f"the curve '{obj.name}' has no splines; draw at least one")
+    scene = bpy.context.scene
+    if scene.objects.get(obj.name) != obj:
+        raise ValueError(
+            f"the curve '{obj.name}' is not in the scene '{scene.name}'; link it into this scene "
+            "or pick one of its curves"
+        )
     depsgraph = depsgraph or bpy.context.evaluated_depsgraph_get()
     curve = obj.data
     filled = curve.dimensions == "2D" and curve.fill_mode != "NONE"
@@ -101,6 +108,13 @@ def curve_points(obj, depsgraph=None) -> np.ndarray:
             data = source.data
             bpy.data.objects.remove(source)
             bpy.data.curves.remove(data)
+    world = co.reshape(n, 3) @ matrix[:3, :3].T + matrix[:3, 3] if n else co.reshape(0, 3)
+    if not (np.isfinite(world).all() and (np.abs(world) < FAR).all()):
+        # Blender stores an infinite coordinate as the largest float (3.4e38): finite, but no path.
+        raise ValueError(
+            f"the curve '{obj.name}' has points at infinity (farther than {FAR:.0e} m) or "
+            "not-a-number coordinates"
+        )
     order = _walk(edges.reshape(-1, 2), n)
     if len(order) < 2:
         raise ValueError(f"the curve '{obj.name}' has no points to follow (it needs at least two)")

@@ -114,6 +114,27 @@ def test_degenerate_curves_raise(make, message):
         curves.sample_curve(obj, 30)
 
 
+def _other_scenes_curve():
+    obj = curve_object([(0, 0, 0), (2, 0, 0)], name="Elsewhere")
+    other = bpy.data.scenes.new("Other")
+    other.collection.objects.link(obj)
+    bpy.context.scene.collection.objects.unlink(obj)
+    return obj
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda: curve_object([(0, 0, 0), (1e308 * 10, 0, 0)]), "points at infinity"),
+        (_other_scenes_curve, "not in the scene 'Scene'"),
+    ],
+)
+def test_curves_the_path_cannot_use_say_why(make, message):
+    obj = make()
+    with pytest.raises(ValueError, match=message):
+        curves.sample_curve(obj, 30)
+
+
 def test_non_curve_objects_raise():
     bpy.ops.mesh.primitive_cube_add()
     with pytest.raises(ValueError, match="not a curve"):
