@@ -15,6 +15,7 @@ import numpy as np
 from ._core import layout
 
 MIN_LENGTH = 1e-4  # metres on the ground
+JOIN = 0.01  # metres: chains meeting this close are one path (Array copies)
 FAR = 1e7  # metres: a curve point beyond this is a typed infinity, not a place to walk to
 
 
@@ -58,6 +59,44 @@ def _walk(edges: np.ndarray, count: int) -> list[int]:
             break
         order.append(step)
         previous, current = current, step
+    return order
+
+
+def _chained(order: list[int], edges: np.ndarray, co: np.ndarray) -> list[int]:
+    """``order`` continued through every further chain that starts where the path so far ends
+    (within ``JOIN`` metres): the copies of an Array modifier without merging are one path, while
+    separate splines drawn apart stay separate (the first is followed)."""
+    used = set(order)
+    while order and order[-1] != order[0]:
+        rest = [i for i in range(len(co)) if i not in used]
+        if not rest:
+            break
+        keep = np.isin(edges, rest).all(axis=1)
+        starts = sorted({int(v) for v in edges[keep].ravel()})
+        near = [v for v in starts if np.linalg.norm(co[v] - co[order[-1]]) < JOIN]
+        if not near:
+            break
+        remap = {v: i for i, v in enumerate(starts)}
+        local = np.array([[remap[a], remap[b]] for a, b in edges[keep]], dtype=np.int64)
+        chain = _walk_from(local, len(starts), remap[near[0]])
+        nxt = [starts[i] for i in chain]
+        used.update(nxt)
+        order = order + nxt[1:]
+    return order
+
+
+def _walk_from(edges: np.ndarray, count: int, start: int) -> list[int]:
+    neighbours: list[list[int]] = [[] for _ in range(count)]
+    for a, b in edges:
+        neighbours[a].append(b)
+        neighbours[b].append(a)
+    order, previous, current = [start], -1, start
+    while True:
+        nxt = [v for v in sorted(neighbours[current]) if v != previous and v not in order]
+        if not nxt:
+            break
+        previous, current = current, nxt[0]
+        order.append(current)
     return order
 
 
@@ -115,7 +154,7 @@ def curve_points(obj, depsgraph=None) -> np.ndarray:
             f"the curve '{obj.name}' has points at infinity (farther than {FAR:.0e} m) or "
             "not-a-number coordinates"
         )
-    order = _walk(edges.reshape(-1, 2), n)
+    order = _chained(_walk(edges.reshape(-1, 2), n), edges.reshape(-1, 2), co.reshape(n, 3))
     if len(order) < 2:
         raise ValueError(f"the curve '{obj.name}' has no points to follow (it needs at least two)")
     local = co.reshape(n, 3)[order]

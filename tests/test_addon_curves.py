@@ -114,6 +114,24 @@ def test_degenerate_curves_raise(make, message):
         curves.sample_curve(obj, 30)
 
 
+def test_array_modifier_copies_are_followed_end_to_end():
+    obj = curve_object([(0, 0, 0), (1, 0, 0), (2, 0, 0)])
+    array = obj.modifiers.new("Array", "ARRAY")
+    array.count = 3  # relative offset 1: each copy starts where the last one ends
+    bpy.context.view_layer.update()
+    ground = curves.sample_curve(obj, 61)
+    np.testing.assert_allclose(ground[0], [0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(ground[-1], [6.0, 0.0], atol=1e-5)
+    assert np.allclose(spacing(ground), 0.1, atol=1e-5)
+    # Two splines drawn apart are not joined: the first is the path.
+    spline = obj.data.splines.new("POLY")
+    spline.points.add(1)
+    spline.points[0].co, spline.points[1].co = (0, 5, 0, 1), (1, 5, 0, 1)
+    obj.modifiers.remove(array)
+    bpy.context.view_layer.update()
+    np.testing.assert_allclose(curves.sample_curve(obj, 3)[-1], [2.0, 0.0], atol=1e-6)
+
+
 def _other_scenes_curve():
     obj = curve_object([(0, 0, 0), (2, 0, 0)], name="Elsewhere")
     other = bpy.data.scenes.new("Other")
