@@ -316,6 +316,11 @@ def apply(context, plan: Plan, motions) -> str:
     except Exception:
         written.rollback(bpy.data)
         raise
+    if getattr(scene.freemotion, "replace_last_take", False):
+        for _armature, _action, previous, _slot, _fake in written.actions:
+            # Only a take FreeMotion wrote, and only where no object, strip or other user keeps it.
+            if previous is not None and "freemotion_keys" in previous and previous.users == 1:
+                bpy.data.actions.remove(previous)
     # A character that had no armature now owns the rig made for it: the next run keys it again.
     for k, character, armature, _action in keyed:
         item = _character_item(scene, k, character)

@@ -226,6 +226,14 @@ class FREEMOTION_PG_scene(bpy.types.PropertyGroup):
     sampler: PointerProperty(
         type=FREEMOTION_PG_sampler, name="Sampler", description="Diffusion sampler settings of this scene"
     )
+    replace_last_take: BoolProperty(
+        name="Replace Last Take",
+        description=(
+            "Delete the FreeMotion take each rig had before this run (if nothing else uses it) instead "
+            "of keeping it with a fake user; your own actions are always kept"
+        ),
+        default=False,
+    )
 
 
 class FREEMOTION_PG_status(bpy.types.PropertyGroup):

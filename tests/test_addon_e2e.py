@@ -249,6 +249,16 @@ RESULT["after_purge"] = {
     "current_kept": [n in bpy.data.actions for n in current],
     "own_kept": "My own take" in bpy.data.actions,
 }
+
+# Replace Last Take: the FreeMotion take a run replaces is deleted; a user's own action is kept.
+rigs[0].animation_data.action = own
+replaced = rigs[1].animation_data.action.name
+fm.replace_last_take = True
+generation.apply(bpy.context, generation.build_plan(bpy.context.scene), [good, made_up_motion(30, 2.0)])
+RESULT["replace"] = {
+    "own_kept": "My own take" in bpy.data.actions,
+    "take_gone": replaced not in bpy.data.actions,
+}
 """
 
 
@@ -263,6 +273,7 @@ def test_keying_is_all_or_nothing_and_keeps_earlier_takes(extension_zip, tmp_pat
     assert r["second_run_new_actions"] == [True, True] and r["first_takes_kept"] == [True, True]
     assert r["purge"] == ["FINISHED"] and r["purge_status"] == "Removed 2 unused FreeMotion takes"
     assert r["after_purge"] == {"first_gone": [True, True], "current_kept": [True, True], "own_kept": True}
+    assert r["replace"] == {"own_kept": True, "take_gone": True}
 
 
 def _run_cli(tmp_path, *args, timeout=600):
