@@ -225,3 +225,23 @@ def test_a_lying_frame_time_is_warned_about_and_can_be_overridden(tmp_path):
     (folder / "fast.json").write_text('{"frame_time": 0.0166667}')
     sidecar = _build_folder(folder, tmp_path / "sidecar")
     assert not sidecar["warnings"] and sidecar["clips"][0]["frames"] == 299
+
+
+def test_a_header_slower_than_the_data_is_fixed_from_the_command_line(tmp_path, capsys):
+    """CMU 18_01-style: 120 fps data whose header says 30 fps is read 4x slow unless told."""
+    from core.data.__main__ import main
+
+    folder = tmp_path / "in"
+    folder.mkdir()
+    path = write_walk(folder / "slow.bvh", frames=480, fps=120.0)  # 4 s
+    text = path.read_text()
+    header = next(line for line in text.splitlines() if line.startswith("Frame Time"))
+    path.write_text(text.replace(header, "Frame Time: 0.0333333"))
+    assert main(["build", "--folder", str(folder), "--out", str(tmp_path / "as_read")]) == 0
+    as_read = json.loads((tmp_path / "as_read" / "manifest.json").read_text())
+    assert as_read["clips"][0]["frames"] == pytest.approx(479, abs=1)  # 16 s: four times too long
+    args = ["build", "--folder", str(folder), "--out", str(tmp_path / "fixed"), "--frame-time", "0.0083333"]
+    assert main(args) == 0
+    fixed = json.loads((tmp_path / "fixed" / "manifest.json").read_text())
+    assert fixed["clips"][0]["frames"] == pytest.approx(119, abs=1)  # 4 s at 30 fps
+    assert main([*args[:-1], "2"]) == 2 and "--frame-time is seconds a frame" in capsys.readouterr().err
