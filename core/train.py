@@ -45,6 +45,13 @@ def embed(encoder, texts: list[str], device) -> torch.Tensor:
     return out.to(device)
 
 
+def _relative(path: Path) -> str:
+    """A path as a checkpoint records it: relative to the repository where it lies inside it, so
+    no machine's folders end up in committed weights."""
+    path = Path(path).resolve()
+    return str(path.relative_to(REPO)) if path.is_relative_to(REPO) else path.name
+
+
 def lr_at(step: int, total: int, base: float, warmup: int) -> float:
     if step < warmup:
         return base * (step + 1) / warmup
@@ -148,7 +155,7 @@ class Trainer:
             "steps": self.step,
             "batch_size": self.args.batch_size,
             "git_commit": git_commit(),
-            "data": {"cache": str(self.args.cache), "licences": self.cache.manifest["licences"]},
+            "data": {"cache": _relative(self.args.cache), "licences": self.cache.manifest["licences"]},
             "data_statistics": self.cache.manifest["statistics"],
             "train_seconds": round(self.elapsed, 1),
             "init": str(self.args.init) if self.args.init else None,
