@@ -157,8 +157,7 @@ def curve_points(obj, depsgraph=None) -> np.ndarray:
     order = _chained(_walk(edges.reshape(-1, 2), n), edges.reshape(-1, 2), co.reshape(n, 3))
     if len(order) < 2:
         raise ValueError(f"the curve '{obj.name}' has no points to follow (it needs at least two)")
-    local = co.reshape(n, 3)[order]
-    return local @ matrix[:3, :3].T + matrix[:3, 3]
+    return world[order]
 
 
 def resample_by_length(ground: np.ndarray, count: int) -> np.ndarray:
