@@ -223,16 +223,24 @@ class Generator:
         noise = torch.randn(1, T, layout.FEATURE_DIM, generator=gen)
         steer = signal if settings.explicit_control else None
         spacing = Spacing.from_features(conditions, T, settings.min_distance)
-        hook = None
+        guidance = None
         if steer is not None or spacing is not None:
-            hook = explicit_guidance(
+            guidance = explicit_guidance(
                 steer,
                 self.normalizer.mean,
                 self.normalizer.std,
                 settings.steps,
                 settings.control_strength,
                 spacing=spacing,
+                face_path=settings.face_path,
             )
+
+        def hook(x0, step, t):
+            # The result is reconciled before the path's last pull, so the path stays exact.
+            if settings.reconcile and step == settings.steps - 1:
+                x0 = self._reconciled(x0)
+            return guidance(x0, step, t) if guidance is not None else x0
+
         with torch.inference_mode(self.inference_mode):
             x0 = ddim_sample(
                 denoise,
@@ -245,6 +253,12 @@ class Generator:
                 generator=gen,
             )
         return self.normalizer.denormalize(x0[0].numpy().astype(np.float64))
+
+    def _reconciled(self, x0: torch.Tensor) -> torch.Tensor:
+        """core.motion.reconcile on a normalised batch [B, T, 262]."""
+        feats = self.normalizer.denormalize(x0.detach().cpu().numpy().astype(np.float64))
+        out = np.stack([motion.reconcile(f) for f in feats])
+        return torch.from_numpy(self.normalizer.normalize(out).astype(np.float32)).to(x0)
 
     def generate(
         self,
@@ -288,7 +302,11 @@ class Generator:
                 )
                 if flip:
                     feats = motion.mirror_features(feats)
-                if k > 0 and spec.placement is not None and signal is None:  # a path wins
+                if k == 0 and signal is None:
+                    # Person 1 starts exactly at its placement (the world origin of the scene) and
+                    # later people read it in its canonical frame, as in the training pairs.
+                    (feats,) = motion.recanonicalize(feats)
+                elif k > 0 and spec.placement is not None and signal is None:  # a path wins
                     feats = self._place(feats, spec.placement, R_world, t_world)
                 generated.append(feats)
         out = [

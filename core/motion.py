@@ -259,6 +259,40 @@ def mirror_features(features: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------
+# Consistency of positions and velocities
+
+RECONCILE_WEIGHT = 16.0  # velocity term against position term; measured on generated walks/dances
+
+
+def reconcile(features: np.ndarray, weight: float = RECONCILE_WEIGHT) -> np.ndarray:
+    """Features [T, 262] whose joint positions agree with their own velocity channels.
+
+    The representation stores each joint twice: a global position and the step to the next frame.
+    The network predicts both and they disagree, most at token boundaries (a token holds several
+    frames): one-frame jumps of 5-40 cm in generated walks and dances. Per joint and axis this
+    solves min Σ|p − p̂|² + weight·Σ|p(t+1) − p(t) − v̂(t)|², a tridiagonal system: slow motion
+    follows the predicted positions, frame-to-frame steps follow the predicted velocities (a
+    planted foot's are near zero). The velocity channels are then rewritten from the result.
+    """
+    f = np.array(features, dtype=np.float64, copy=True)
+    T = len(f)
+    if T < 3 or weight <= 0:
+        return f.astype(np.asarray(features).dtype)
+    P = f[:, layout.POSITIONS]
+    V = f[:-1, layout.VELOCITIES]
+    diag = np.full(T, 1.0 + 2.0 * weight)
+    diag[[0, -1]] = 1.0 + weight
+    A = np.diag(diag) - weight * (np.eye(T, k=1) + np.eye(T, k=-1))
+    rhs = P.copy()
+    rhs[:-1] -= weight * V
+    rhs[1:] += weight * V
+    Q = np.linalg.solve(A, rhs)
+    f[:, layout.POSITIONS] = Q
+    f[:-1, layout.VELOCITIES] = Q[1:] - Q[:-1]
+    return f.astype(np.asarray(features).dtype)
+
+
+# ---------------------------------------------------------------------------------------------
 # Time
 
 

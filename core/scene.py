@@ -68,9 +68,13 @@ class SamplerSettings:
     explicit_control: bool = True  # gradient steps toward path targets inside every DDIM step
     implicit_control: bool = True  # the trained control branch, where the checkpoint has one
     control_strength: float = 1.0
+    face_path: bool = True  # a steered person turns to face along its path where the path moves
     mirror_left_prompts: bool = True  # see core.generate.leads_with_left
     min_distance: float = 0.5  # metres kept between people's pelvises on the ground; 0: off
     precision: str = "auto"  # the denoiser's float type: auto, float32 or bfloat16 (core.model.precision)
+    # Positions made to agree with the predicted velocities on the last step (core.motion.reconcile):
+    # no one-frame jumps where the network's tokens meet.
+    reconcile: bool = True
 
 
 @dataclass

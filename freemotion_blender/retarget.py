@@ -23,8 +23,9 @@ frame's ground point by the ratio of the rig's leg length to the motion's, plus 
 offset from its mid-hips to its root bone carried by the pelvis rotation (heading included).
 
 Foot planting: over every span where the contacts say an ankle is down, the ankle is held at the
-span's mean ground position (blended in and out over a few frames) and the leg is re-solved with a
-two-bone IK in its own bend plane, before the directions are matched.
+span's mean ground position, eased in and out over a few frames and from one span straight into
+the next when they are close (no pop where one contact hands over to the next), and the leg is
+re-solved with a two-bone IK in its own bend plane, before the directions are matched.
 """
 
 from __future__ import annotations
@@ -51,6 +52,9 @@ LEGS = (
 # Contact channels follow core.skeleton.FOOT_JOINTS: left ankle, left toe, right ankle, right toe.
 ANKLE_CONTACT_CHANNELS = (0, 2)
 PLANT_BLEND_FRAMES = 4
+PLANT_EASE_STEP = 0.03  # metres a frame an eased foot may move on top of its own motion
+PLANT_EASE_MAX = 15  # frames
+PLANT_MERGE_GAP = 2  # frames: contacts this close are one
 CONTACT_THRESHOLD = 0.5
 
 
@@ -200,6 +204,64 @@ def continuous_quaternions(q: np.ndarray) -> np.ndarray:
     return q
 
 
+def contact_spans(down: np.ndarray, merge: int = PLANT_MERGE_GAP) -> list[tuple[int, int]]:
+    """(first, last) frames of each stretch where ``down`` [F] holds; stretches at most ``merge``
+    frames apart are one contact (a flicker of the contact channel, not a step)."""
+    edges = np.diff(np.concatenate([[0], np.asarray(down, dtype=np.int8), [0]]))
+    spans: list[tuple[int, int]] = []
+    for first, last in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1, strict=True):
+        if spans and first - spans[-1][1] - 1 <= merge:
+            spans[-1] = (spans[-1][0], int(last))
+        else:
+            spans.append((int(first), int(last)))
+    return spans
+
+
+def _ease(a):
+    return 0.5 - 0.5 * np.cos(np.pi * np.asarray(a, dtype=np.float64))
+
+
+def _ease_frames(offset: np.ndarray, blend: int) -> int:
+    """Frames to ease an offset in or out: ``blend``, or more so the eased foot never moves
+    faster than ``PLANT_EASE_STEP`` a frame on top of its own motion (a cosine ease peaks at
+    π/2 times its mean rate)."""
+    need = int(np.ceil(0.5 * np.pi * float(np.linalg.norm(offset)) / PLANT_EASE_STEP))
+    return int(np.clip(need, blend, PLANT_EASE_MAX))
+
+
+def plant_offsets(
+    spans, ground: np.ndarray, blend: int = PLANT_BLEND_FRAMES
+) -> tuple[np.ndarray, np.ndarray]:
+    """(ground offsets [F, 2], weights [F]) that move the foot onto each span's mean position.
+
+    Inside a span the offset holds the foot still; between two spans too close for an ease out
+    and an ease in, it eases from one span's offset to the next (one contact hands over to the
+    next without a jump); elsewhere it eases in and out (``_ease_frames``)."""
+    F = len(ground)
+    offset, weight = np.zeros((F, 2)), np.zeros(F)
+    for first, last in spans:
+        offset[first : last + 1] = ground[first : last + 1].mean(axis=0) - ground[first : last + 1]
+        weight[first : last + 1] = 1.0
+    for k, (first, last) in enumerate(spans):
+        n_in = _ease_frames(offset[first], blend)
+        n_out = _ease_frames(offset[last], blend)
+        prev = spans[k - 1][1] if k > 0 else None
+        if prev is None or first - prev - 1 >= _ease_frames(offset[prev], blend) + n_in:
+            u = np.arange(max(0, first - n_in), first)  # ease in (else the hand-over reaches it)
+            offset[u], weight[u] = offset[first], _ease(1 - (first - u) / (n_in + 1))
+        if k + 1 < len(spans):
+            nxt = spans[k + 1][0]
+            if nxt - last - 1 < n_out + _ease_frames(offset[nxt], blend):
+                u = np.arange(last + 1, nxt)
+                a = _ease((u - last) / (nxt - last))[:, None]
+                offset[u] = (1 - a) * offset[last] + a * offset[nxt]
+                weight[u] = 1.0
+                continue
+        u = np.arange(last + 1, min(F, last + n_out + 1))  # ease out
+        offset[u], weight[u] = offset[last], _ease(1 - (u - last) / (n_out + 1))
+    return offset, weight
+
+
 def plant_positions(
     positions: np.ndarray, contacts: np.ndarray, blend: int = PLANT_BLEND_FRAMES
 ) -> np.ndarray:
@@ -213,30 +275,15 @@ def plant_positions(
     across = P[:, J["right_hip"]] - P[:, J["left_hip"]]
     forward = rotations.normalize(np.cross(np.array([0.0, 1.0, 0.0]), across))
     for (hip, knee, ankle, toe), channel in zip(LEGS, ANKLE_CONTACT_CHANNELS, strict=True):
-        down = contacts[:, channel] > CONTACT_THRESHOLD
-        weight = np.zeros(F)
-        target = P[:, ankle, [0, 2]].copy()
-        t = 0
-        while t < F:
-            if not down[t]:
-                t += 1
-                continue
-            end = t
-            while end + 1 < F and down[end + 1]:
-                end += 1
-            anchor = P[t : end + 1, ankle][:, [0, 2]].mean(axis=0)
-            for u in range(max(0, t - blend), min(F, end + blend + 1)):
-                distance = max(t - u, u - end, 0)
-                w = 1.0 if distance == 0 else 0.5 - 0.5 * np.cos(np.pi * (1 - distance / (blend + 1)))
-                if w > weight[u]:
-                    weight[u], target[u] = w, anchor
-            t = end + 1
+        ground = P[:, ankle, [0, 2]]
+        spans = contact_spans(contacts[:, channel] > CONTACT_THRESHOLD)
+        offset, weight = plant_offsets(spans, ground, blend)
         frames = np.nonzero(weight > 0)[0]
         if frames.size == 0:
             continue
         H, K, A = P[frames, hip], P[frames, knee], P[frames, ankle]
         goal = A.copy()
-        goal[:, [0, 2]] += weight[frames, None] * (target[frames] - A[:, [0, 2]])
+        goal[:, [0, 2]] += weight[frames, None] * offset[frames]
         l1 = np.linalg.norm(K - H, axis=-1)
         l2 = np.linalg.norm(A - K, axis=-1)
         reach = goal - H

@@ -206,6 +206,41 @@ def test_plant_positions_keeps_bone_lengths():
     assert not np.allclose(planted[:, 7], motion.positions[:, 7])
 
 
+def test_a_contact_handing_over_to_the_next_does_not_pop():
+    """Two stance spans of one ankle five frames apart, anchored 30 cm apart: the planted ankle
+    eases from one to the other instead of jumping (the old planting switched anchors at once)."""
+    motion = walk(60, speed=1.5)
+    contacts = np.zeros((60, 4))
+    contacts[10:25, 0] = 1.0
+    contacts[30:40, 0] = 1.0
+    planted = retarget.plant_positions(motion.positions, contacts)
+    ankle = planted[:, JOINT_INDEX["left_ankle"], [0, 2]]
+    steps = np.linalg.norm(np.diff(ankle, axis=0), axis=-1)
+    assert steps[10:24].max() < 1e-9  # held (while the leg reaches)
+    assert steps.max() < 0.05 + np.linalg.norm(np.diff(motion.positions[:, 7, [0, 2]], axis=0), axis=-1).max()
+    assert steps[24:30].max() < 0.4 * np.linalg.norm(ankle[30] - ankle[24])  # spread over the gap
+    assert retarget.contact_spans(np.array([1, 1, 0, 0, 1, 0, 0, 0, 1])) == [(0, 4), (8, 8)]
+
+
+def test_planting_a_generated_walk_keeps_the_ankles_still_and_whole():
+    from core.generate import default_checkpoint, get_generator
+    from core.scene import PersonSpec, SamplerSettings, SceneRequest
+
+    if not default_checkpoint().exists():
+        pytest.fail("the embedded default checkpoint is missing")
+    (p,) = get_generator().generate(
+        SceneRequest([PersonSpec("a person walks forward", 120)], "", SamplerSettings(seed=0))
+    )
+    planted = retarget.plant_positions(p.positions, p.contacts)
+    for ankle, channel in ((JOINT_INDEX["left_ankle"], 0), (JOINT_INDEX["right_ankle"], 2)):
+        down = p.contacts[:, channel] > retarget.CONTACT_THRESHOLD
+        held = down[1:] & down[:-1]
+        steps = np.linalg.norm(np.diff(planted[:, ankle, [0, 2]], axis=0), axis=-1)
+        assert held.any()
+        assert steps[held].max() <= 0.05  # no one-frame move over 5 cm while planted
+        assert np.median(steps[held]) * 30 <= 0.02  # median slide under 2 cm/s
+
+
 # -- bone maps ----------------------------------------------------------------------------------------------
 
 

@@ -21,6 +21,9 @@ import torch
 from .. import layout
 
 SPACING_FROM = 0.2  # the share of the DDIM steps, the last ones, in which people are kept apart
+FACE_FROM, FACE_FULL = 0.3, 0.7  # m/s of path speed: facing free below, following the path above
+FACE_SMOOTHING = 8.0  # frames (σ) over which the facing correction is spread
+SPACING_SMOOTHING = 8.0  # frames (σ) over which a personal-space push is spread
 RATE = 0.25  # step size of one guidance iteration (path steps scale it by the control strength)
 
 
@@ -94,6 +97,63 @@ def translation_step(
     return shift_ground(x0, -rate * grad, mean, std)
 
 
+def path_heading(signal: ControlSignal, window: int = 3) -> tuple[torch.Tensor, torch.Tensor]:
+    """(heading [T] of the path's direction of travel, weight [T] in 0..1): 1 where the path moves
+    at walking pace or faster between controlled neighbours ``window`` frames either side, 0 where
+    it stands still or is free (0 heading is +Z, as core.rotations.heading_of)."""
+    targets, mask = signal.targets, signal.mask
+    T = targets.shape[0]
+    heading, weight = torch.zeros(T), torch.zeros(T)
+    if 2 * window >= T:
+        return heading, weight
+    step = targets[2 * window :] - targets[: -2 * window]  # [T - 2w, 2]
+    both = mask[2 * window :] & mask[: -2 * window]
+    speed = step.norm(dim=-1) * layout.FPS / (2 * window)
+    heading[window:-window] = torch.atan2(step[:, 0], step[:, 1])
+    ramp = ((speed - FACE_FROM) / (FACE_FULL - FACE_FROM)).clamp(0, 1)
+    weight[window:-window] = torch.where(both, ramp, torch.zeros_like(ramp))
+    heading[:window], weight[:window] = heading[window], weight[window]
+    heading[-window:], weight[-window:] = heading[-window - 1], weight[-window - 1]
+    return heading, weight
+
+
+def body_heading(x0: torch.Tensor, mean, std) -> torch.Tensor:
+    """Heading [T] of the hips' forward direction (up × (right hip − left hip))."""
+    pos = (x0[:, layout.POSITIONS] * std[layout.POSITIONS] + mean[layout.POSITIONS]).view(-1, 22, 3)
+    across = pos[:, 2] - pos[:, 1]
+    return torch.atan2(across[:, 2], -across[:, 0])
+
+
+def turn_bodies(x0: torch.Tensor, angle: torch.Tensor, mean, std) -> torch.Tensor:
+    """x0 [T, 262] normalised with each frame's body turned by ``angle`` [T] radians about the
+    vertical through its pelvis; velocities follow the moved positions, the local rotations (the
+    root's is not stored) are unchanged."""
+    T = x0.shape[0]
+    pos = (x0[:, layout.POSITIONS] * std[layout.POSITIONS] + mean[layout.POSITIONS]).view(T, 22, 3)
+    rel = pos - pos[:, :1]
+    c, s = torch.cos(angle)[:, None], torch.sin(angle)[:, None]
+    moved = pos.clone()
+    moved[..., 0] = pos[:, :1, 0] + rel[..., 0] * c + rel[..., 2] * s
+    moved[..., 2] = pos[:, :1, 2] - rel[..., 0] * s + rel[..., 2] * c
+    shift = moved - pos
+    vel_shift = torch.zeros_like(shift)
+    vel_shift[:-1] = shift[1:] - shift[:-1]
+    out = x0.clone()
+    out[:, layout.POSITIONS] += shift.view(T, -1) / std[layout.POSITIONS]
+    out[:, layout.VELOCITIES] += vel_shift.view(T, -1) / std[layout.VELOCITIES]
+    return out
+
+
+def facing_step(
+    x0: torch.Tensor, heading: torch.Tensor, weight: torch.Tensor, mean, std, rate: float, blur: torch.Tensor
+) -> torch.Tensor:
+    """Turn the body part of the way toward the path's heading where the path moves: the heading
+    error is blurred over time first, so the slow heading follows the path while the gait's own
+    hip sway stays."""
+    error = torch.remainder(heading - body_heading(x0, mean, std) + torch.pi, 2 * torch.pi) - torch.pi
+    return turn_bodies(x0, rate * (blur @ (error * weight)), mean, std)
+
+
 @dataclass
 class Spacing:
     """Keep a person's pelvis at least ``distance`` metres (on the ground) from other people's:
@@ -118,17 +178,42 @@ class Spacing:
         return cls(others, valid, float(distance))
 
 
+def bumps(frames: int, sigma: float = SPACING_SMOOTHING) -> torch.Tensor:
+    """[T, T] Gaussian bumps over frames, 1 on the diagonal."""
+    t = torch.arange(frames, dtype=torch.float32)
+    return torch.exp(-0.5 * ((t[:, None] - t[None]) / sigma) ** 2)
+
+
+def smoothing(frames: int, sigma: float) -> torch.Tensor:
+    """[T, T] Gaussian blur over frames, rows summing to 1 (near the ends: over the frames there)."""
+    W = bumps(frames, sigma)
+    return W / W.sum(1, keepdim=True)
+
+
 def spacing_step(
-    x0: torch.Tensor, spacing: Spacing, mean, std, rate: float, free: torch.Tensor
+    x0: torch.Tensor,
+    spacing: Spacing,
+    mean,
+    std,
+    rate: float,
+    free: torch.Tensor,
+    blur: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """One gradient step of 0.5·Σ max(0, d − ‖p − q_j‖)² over the other people q_j, moving the whole
-    body on the frames of ``free`` [T] only."""
+    body on the frames of ``free`` [T] only, the per-frame push spread over time by ``blur`` [T, T]
+    (``bumps``): a push is a slow drift, never a one-frame jump."""
     v = pelvis_ground(x0, mean, std)[None] - spacing.others  # [P, T, 2]
     r = v.norm(dim=-1, keepdim=True)
     # Two pelvises on the same spot: push along x (any direction serves; this one is deterministic).
     direction = torch.where(r > 1e-6, v / r.clamp(min=1e-6), torch.tensor([1.0, 0.0]))
-    push = (spacing.distance - r).clamp(min=0) * (spacing.valid & free[None])[..., None]
-    return shift_ground(x0, rate * (push * direction).sum(0), mean, std)
+    depth = (spacing.distance - r).clamp(min=0) * (spacing.valid & free[None])[..., None]  # [P, T, 1]
+    push = (depth * direction).sum(0)
+    if blur is not None:
+        # Each pushed frame carries its neighbours along in a smooth bump; where many neighbouring
+        # frames are pushed, their bumps are averaged rather than summed.
+        pushed = (depth.squeeze(-1) > 0).any(0).to(push.dtype)
+        push = (blur @ push) / (blur @ pushed).clamp(min=1.0)[:, None] * free[:, None]
+    return shift_ground(x0, rate * push, mean, std)
 
 
 def explicit_guidance(
@@ -140,6 +225,7 @@ def explicit_guidance(
     iterations: int = 10,
     final: int = 50,
     spacing: Spacing | None = None,
+    face_path: bool = True,
 ):
     """An ``x0_hook`` for ``ddim_sample``: ``iterations`` steps per DDIM step, ``final`` in the
     last two, so the end result meets the targets closely while early steps only nudge.
@@ -149,17 +235,25 @@ def explicit_guidance(
     in the last ``SPACING_FROM`` of the steps only: earlier predictions are a blur of where the
     person might be, and pushing those moves the whole sample off what the interaction module
     planned (measured: more foot skating, partners drifting apart), while the last steps settle
-    the exact placement.
+    the exact placement. With ``face_path`` the body also turns to face along the path wherever
+    the path moves at walking pace (a steered walker looks where it goes instead of sliding
+    sideways around a bend).
     """
     mean = torch.as_tensor(mean, dtype=torch.float32)
     std = torch.as_tensor(std, dtype=torch.float32)
     rate = min(1.0, RATE * strength)
     steer = signal is not None and signal.active and strength > 0
     spreading = spread(signal.mask) if steer else None
+    face = steer and face_path
+    if face:
+        heading, weight = path_heading(signal)
+        face = bool(weight.any())
+        face_blur = smoothing(len(weight), FACE_SMOOTHING)
     spacing_from = int(steps * (1 - SPACING_FROM))
-    free = None
+    free = blur = None
     if spacing is not None:  # the frames spacing may move: those the path leaves free
         free = ~signal.mask if steer else torch.ones(spacing.others.shape[1], dtype=torch.bool)
+        blur = bumps(len(free))
 
     def hook(x0: torch.Tensor, step: int, t: int) -> torch.Tensor:
         keep_apart = spacing is not None and step >= spacing_from
@@ -168,10 +262,12 @@ def explicit_guidance(
         n = final if step >= steps - 2 else iterations
         out = x0[0]
         for _ in range(n):
+            if face:
+                out = facing_step(out, heading, weight, mean, std, rate, face_blur)
             if steer:
                 out = translation_step(out, signal, mean, std, rate, spreading)
             if keep_apart:
-                out = spacing_step(out, spacing, mean, std, RATE, free)
+                out = spacing_step(out, spacing, mean, std, RATE, free, blur)
         return torch.cat([out[None], x0[1:]]) if x0.shape[0] > 1 else out[None]
 
     return hook

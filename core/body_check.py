@@ -1,0 +1,277 @@
+"""``python -m core.body_check``: does every feature that moves a person keep a person a person?
+
+Drawn paths (a line, a circle, an S-curve, way-points), one to four people, a salsa pair, a person
+walking over to another, three walkers side by side and a "Start At" placement, generated with
+the product defaults (core.scene.SamplerSettings) on several seeds, each judged on the whole
+body (core.integrity): bone lengths, feet on the floor, pelvis and joint speeds, facing against
+the direction of travel, distances between people, plus what the feature itself targets (the
+pelvis on its path, partners' distance). Each figure is checked against its bound; the report
+lists failures as failures.
+
+Writes ``--out`` (docs/BODY.md) and ``--json`` (docs/body.json).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from . import integrity, layout, metrics
+from .generate import Generator, default_checkpoint
+from .motion import facing
+from .rotations import heading_of
+from .scene import PersonSpec, Placement, SamplerSettings, SceneRequest
+
+REPO = Path(__file__).resolve().parents[1]
+WALK = "a person walks forward"
+
+# The bounds (metres, m/s, degrees).
+PATH_CM = 5.0  # mean pelvis error on controlled frames, and at way-points
+LEG_CM = 5.0  # leg length against the same prompt without a path
+FLOOR_CM = 5.0  # lowest joint above the floor on the median frame
+FACING_DEG = 30.0  # facing against the path's tangent while moving
+MAX_PELVIS = 6.0  # m/s, walking and dancing prompts, personal space on
+SALSA = (0.45, 1.3)  # mean partner distance
+WALK_OVER_END = 1.5  # final distance to the person walked to
+ABREAST_TRAVEL = 1.0  # largest difference of the side-by-side walkers' travels
+ABREAST_GAP = 0.35  # nearest approach of two side-by-side walkers
+START_CM, START_DEG = 5.0, 5.0
+
+
+def line(frames: int, length: float = 4.0) -> np.ndarray:
+    s = np.linspace(0.0, 1.0, frames)
+    return np.stack([np.zeros(frames), s * length], -1)
+
+
+def circle(frames: int, radius: float = 3.0) -> np.ndarray:
+    a = np.linspace(0.0, 2 * np.pi, frames)
+    return np.stack([radius - radius * np.cos(a), radius * np.sin(a)], -1)
+
+
+def s_curve(frames: int, length: float = 8.0, sway: float = 1.0) -> np.ndarray:
+    s = np.linspace(0.0, 1.0, frames)
+    return np.stack([sway * np.sin(2 * np.pi * s), s * length], -1)
+
+
+def waypoints(frames: int) -> np.ndarray:
+    """Four way-points (NaN elsewhere): 4 m forward, then 2 m to the left, over the clip."""
+    path = np.full((frames, 2), np.nan)
+    for f, point in zip(
+        np.linspace(0, frames - 1, 4).round().astype(int), ((0, 0), (0, 2), (0, 4), (2, 4)), strict=True
+    ):
+        path[f] = point
+    return path
+
+
+PATHS = {  # name -> (frames, path)
+    "line 4 m in 4 s": (120, line(120)),
+    "circle r 3 m in 10 s": (300, circle(300)),
+    "S-curve 8 m in 7 s": (210, s_curve(210)),
+    "4 way-points in 6 s": (180, waypoints(180)),
+}
+
+
+def _body(p) -> dict:
+    return integrity.body_report(p.positions).as_dict() | {
+        "skating": round(float(metrics.foot_skating_ratio(p.positions)), 4)
+    }
+
+
+def _checks(**named: bool) -> dict:
+    return {k: bool(v) for k, v in named.items()}
+
+
+def path_case(gen: Generator, settings: SamplerSettings, frames: int, path: np.ndarray) -> dict:
+    free = replace(settings, explicit_control=False, implicit_control=False)
+    (guided,) = gen.generate(SceneRequest([PersonSpec(WALK, frames, path=path)], "", settings))
+    (plain,) = gen.generate(SceneRequest([PersonSpec(WALK, frames)], "", free))
+    ok = np.isfinite(path).all(axis=1)
+    err = np.linalg.norm(guided.positions[ok, 0][:, [0, 2]] - path[ok], axis=-1)
+    body = _body(guided)
+    leg_change = body["leg_length"] - integrity.leg_length(plain.positions)
+    tangent = _path_facing_error(guided.positions, path)
+    out = {
+        "path_cm": round(float(err.mean()) * 100, 2),
+        "leg_change_cm": round(leg_change * 100, 2),
+        "path_facing_deg": round(tangent, 1),
+        "skating_change": round(body["skating"] - float(metrics.foot_skating_ratio(plain.positions)), 3),
+        **body,
+    }
+    out["checks"] = _checks(
+        path=out["path_cm"] <= PATH_CM,
+        leg=abs(out["leg_change_cm"]) <= LEG_CM,
+        floor=abs(body["floor_gap"]) * 100 <= FLOOR_CM,
+        facing=not tangent > FACING_DEG,  # NaN (never moving) passes
+        speed=body["max_pelvis_speed"] <= MAX_PELVIS,
+    )
+    return out
+
+
+def _path_facing_error(positions: np.ndarray, path: np.ndarray, window: int = 3) -> float:
+    """Median angle between the hips' facing and the path's tangent where the path moves at
+    walking pace between controlled frames (NaN if it never does)."""
+    step = path[2 * window :] - path[: -2 * window]
+    speed = np.linalg.norm(step, axis=-1) * layout.FPS / (2 * window)
+    moving = np.isfinite(speed) & (speed > integrity.MOVING)
+    if not moving.any():
+        return float("nan")
+    want = np.arctan2(step[moving, 0], step[moving, 1])
+    have = heading_of(facing(positions[window:-window][moving]))
+    diff = np.abs((want - have + np.pi) % (2 * np.pi) - np.pi)
+    return float(np.degrees(np.median(diff)))
+
+
+def scene_case(gen: Generator, settings: SamplerSettings, name: str) -> dict:
+    if name == "salsa":
+        people = [
+            PersonSpec("a person dances salsa", 300),
+            PersonSpec("a person dances salsa with their partner", 300),
+        ]
+        result = gen.generate(SceneRequest(people, "two people dance salsa together", settings))
+        d = integrity.pelvis_distance(result[0].positions, result[1].positions)
+        out = {"mean_distance": round(float(d.mean()), 3), "min_distance": round(float(d.min()), 3)}
+        checks = {"distance": SALSA[0] <= d.mean() <= SALSA[1]}
+    elif name == "walk over":
+        people = [PersonSpec("a person stands still", 150), PersonSpec("a person walks over to them", 150)]
+        result = gen.generate(SceneRequest(people, "", settings))
+        d = integrity.pelvis_distance(result[0].positions, result[1].positions)
+        out = {"start_distance": round(float(d[0]), 3), "end_distance": round(float(d[-1]), 3)}
+        checks = {"arrives": d[-1] <= WALK_OVER_END}
+    elif name == "side by side":
+        people = [PersonSpec(WALK, 120) for _ in range(3)]
+        result = gen.generate(SceneRequest(people, "three people walk side by side", settings))
+        travel = [float(np.linalg.norm(np.diff(p.positions[[0, -1], 0][:, [0, 2]], axis=0))) for p in result]
+        gap = min(
+            float(integrity.pelvis_distance(result[a].positions, result[b].positions).min())
+            for a in range(3)
+            for b in range(a + 1, 3)
+        )
+        out = {"travels": [round(t, 2) for t in travel], "nearest": round(gap, 3)}
+        checks = {"abreast": max(travel) - min(travel) <= ABREAST_TRAVEL, "apart": gap >= ABREAST_GAP}
+    elif name.startswith("circle of"):
+        n = int(name.split()[2])
+        people = [PersonSpec("a person walks in a circle", 240) for _ in range(n)]
+        result = gen.generate(SceneRequest(people, f"{n} people walk in a circle together", settings))
+        out, checks = {}, {}
+    elif name == "start at":
+        place = Placement(2.0, 1.0, 0.7)
+        result = gen.generate(SceneRequest([PersonSpec(WALK, 90, placement=place)], "", settings))
+        p0 = result[0].positions[0]
+        off = float(np.hypot(p0[0, 0] - place.x, p0[0, 2] - place.z))
+        turn = abs((heading_of(facing(p0)) - place.heading + math.pi) % (2 * math.pi) - math.pi)
+        out = {"start_cm": round(off * 100, 2), "start_deg": round(math.degrees(turn), 2)}
+        checks = {"start": off * 100 <= START_CM and math.degrees(turn) <= START_DEG}
+    else:
+        raise ValueError(name)
+    bodies = [_body(p) for p in result]
+    out["people"] = bodies
+    checks["speed"] = all(b["max_pelvis_speed"] <= MAX_PELVIS for b in bodies)
+    checks["floor"] = all(abs(b["floor_gap"]) * 100 <= FLOOR_CM for b in bodies)
+    out["checks"] = _checks(**checks)
+    return out
+
+
+SCENES = ("circle of 1", "circle of 2", "circle of 4", "salsa", "walk over", "side by side", "start at")
+
+
+def run(checkpoint: Path, seeds: int, steps: int, log=print) -> dict:
+    gen = Generator(checkpoint)
+    result = {"checkpoint": str(Path(checkpoint).name), "seeds": seeds, "steps": steps, "cases": {}}
+    start = time.time()
+    for name, (frames, path) in PATHS.items():
+        runs = [path_case(gen, SamplerSettings(steps=steps, seed=s), frames, path) for s in range(seeds)]
+        result["cases"][f"path: {name}"] = runs
+        log(f"path {name}: {[r['checks'] for r in runs]}")
+    for name in SCENES:
+        runs = [scene_case(gen, SamplerSettings(steps=steps, seed=s), name) for s in range(seeds)]
+        result["cases"][name] = runs
+        log(f"{name}: {[r['checks'] for r in runs]}")
+    result["seconds"] = round(time.time() - start, 1)
+    return result
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return "—" if math.isnan(v) else f"{v:.3g}"
+    if isinstance(v, list):
+        return "/".join(_fmt(x) for x in v)
+    return str(v)
+
+
+def report(result: dict) -> str:
+    lines = [
+        "# Body integrity",
+        "",
+        f"`python -m core.body_check` on `{result['checkpoint']}`, {result['steps']} DDIM steps, "
+        f"seeds 0..{result['seeds'] - 1}, product defaults otherwise ({result['seconds']:.0f} s).",
+        'Walking prompt for paths: "' + WALK + '". Bounds: pelvis on the path ≤ '
+        f"{PATH_CM:g} cm; leg length within {LEG_CM:g} cm of the same prompt without a path; lowest "
+        f"joint within {FLOOR_CM:g} cm of the floor (median frame); facing within {FACING_DEG:g}° of "
+        f"the path's tangent while moving; pelvis never faster than {MAX_PELVIS:g} m/s (over 0.1 s); "
+        f"salsa partners {SALSA[0]:g}-{SALSA[1]:g} m apart on average; a walk-over ends within "
+        f"{WALK_OVER_END:g} m; side-by-side travels within {ABREAST_TRAVEL:g} m of each other and "
+        f"never closer than {ABREAST_GAP:g} m; Start At within {START_CM:g} cm and {START_DEG:g}°.",
+        "",
+        "Per seed: figures of the feature, then per person bone-length deviation (cm), floor gap (cm),"
+        " fastest pelvis / joint (m/s), largest one-frame pelvis step (cm), facing against travel (°),"
+        " foot skating ratio; failed checks in bold.",
+        "",
+        "| case | seed | feature | people (bone cm, floor cm, pelvis m/s, joint m/s, step cm, facing °, "
+        "skating) | failed |",
+        "|---|---|---|---|---|",
+    ]
+    for name, runs in result["cases"].items():
+        for seed, r in enumerate(runs):
+            people = r.get("people", [r])
+            feature = ", ".join(
+                f"{k} {_fmt(v)}" for k, v in r.items() if k not in ("people", "checks") and not _is_body(k)
+            )
+            bodies = "; ".join(_body_cells(b) for b in people)
+            failed = ", ".join(f"**{k}**" for k, ok in r["checks"].items() if not ok) or "none"
+            lines.append(f"| {name} | {seed} | {feature} | {bodies} | {failed} |")
+    total = [ok for runs in result["cases"].values() for r in runs for ok in r["checks"].values()]
+    lines += ["", f"{sum(total)} of {len(total)} checks pass.", ""]
+    return "\n".join(lines)
+
+
+def _body_cells(b: dict) -> str:
+    return (
+        f"{b['bone_deviation'] * 100:.1f}, {b['floor_gap'] * 100:.1f}, {b['max_pelvis_speed']:.1f}, "
+        f"{b['max_joint_speed']:.1f}, {b['largest_pelvis_step'] * 100:.0f}, "
+        f"{_fmt(b['facing_error'])}, {b['skating']:.2f}"
+    )
+
+
+def _is_body(key: str) -> bool:
+    return key in integrity.BodyReport.__dataclass_fields__ or key == "skating"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m core.body_check", description=__doc__.splitlines()[0])
+    p.add_argument("--checkpoint", type=Path, default=default_checkpoint())
+    p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--steps", type=int, default=50)
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--out", type=Path, default=REPO / "docs" / "BODY.md")
+    p.add_argument("--json", type=Path, help="default: body.json beside --out")
+    a = p.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(a.threads)
+    result = run(a.checkpoint, a.seeds, a.steps, log=lambda m: print(m, file=sys.stderr, flush=True))
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    a.out.write_text(report(result))
+    (a.json or a.out.with_name("body.json")).write_text(json.dumps(result, indent=1, default=float) + "\n")
+    print(report(result))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
