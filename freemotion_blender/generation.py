@@ -159,6 +159,9 @@ def build_plan(scene) -> Plan:
                     f"{label}: start placement '{item.placement.name}' must be an armature or an empty."
                 )
             placement = placement_from_object(item.placement)
+        elif k == 1 and item.target is not None and path is None:
+            # The first character's rig stays where the user put it: the scene starts there.
+            placement = placement_from_object(item.target)
         people.append(
             core_scene.PersonSpec(
                 text=item.prompt.strip(), frames=frames, path=path, placement=placement, seed=item.seed

@@ -114,7 +114,8 @@ class FREEMOTION_PG_character(bpy.types.PropertyGroup):
         name="Start At",
         description=(
             "Optional armature or empty whose location and heading (its -Y axis) the character starts at; "
-            "empty: the first character starts at the origin facing -Y, later ones where the model puts them"
+            "empty: the first character starts where its target armature stands (or at the origin facing "
+            "-Y without one), later ones where the model puts them"
         ),
         type=bpy.types.Object,
         poll=_is_placement,

@@ -449,3 +449,52 @@ def test_default_model_character_meets_its_waypoints(extension_zip, tmp_path):
     errors = run_bpy(body + MEET_WAYPOINTS, tmp_path)["errors"]
     print(f"\npelvis vs way-points (cm): { ({k: round(100 * v, 2) for k, v in errors.items()}) }")
     assert max(errors.values()) < 0.05
+
+
+START_WHERE_THEY_STAND = """
+import math
+import numpy as np
+rig = sys.modules[EXTENSION_MODULE + ".rig"]
+scene = bpy.context.scene
+fm = scene.freemotion
+standing = rig.create_rig("Standing")
+standing.location = (3.0, 2.0, 0.0)
+standing.rotation_euler = (0.0, 0.0, math.radians(90))  # faces +X (its -Y axis turned)
+bpy.ops.freemotion.character_add()
+bpy.ops.freemotion.character_add()
+walker, other = fm.characters
+walker.prompt, walker.target, walker.seconds = "a person walks forward", standing, 2.0
+marker = bpy.data.objects.new("Mark", None)
+scene.collection.objects.link(marker)
+marker.location = (-2.0, 1.0, 0.0)
+other.prompt, other.seconds = "a person waves", 2.0
+fm.sampler.steps = 10
+assert bpy.ops.freemotion.generate('EXEC_DEFAULT') == {'FINISHED'}
+scene.frame_set(1)
+def start(obj):
+    world = obj.matrix_world
+    hips = [world @ obj.pose.bones[b].head for b in ("left_hip", "right_hip")]
+    mid = (hips[0] + hips[1]) / 2
+    across = hips[1] - hips[0]  # left hip to right hip
+    forward = np.cross([0.0, 0.0, 1.0], [across.x, across.y, 0.0])
+    return [mid.x, mid.y], math.degrees(math.atan2(forward[1], forward[0]))
+RESULT["standing"] = start(standing)
+# Now with an explicit Start At on an empty turned to face -X.
+marker.rotation_euler = (0.0, 0.0, math.radians(-90))
+walker.placement = marker
+assert bpy.ops.freemotion.generate('EXEC_DEFAULT') == {'FINISHED'}
+scene.frame_set(1)
+RESULT["marker"] = start(standing)
+"""
+
+
+@pytest.mark.slow
+def test_the_first_character_starts_where_its_rig_stands_or_at_start_at(extension_zip, tmp_path):
+    body = f"ZIP = {str(extension_zip)!r}\ninstall(ZIP)\n"
+    r = run_bpy(body + START_WHERE_THEY_STAND, tmp_path)
+    (x, y), heading = r["standing"]
+    assert np.hypot(x - 3.0, y - 2.0) < 0.05
+    assert abs((heading - 0.0 + 180) % 360 - 180) < 5  # facing +X: Blender heading 0°
+    (x, y), heading = r["marker"]
+    assert np.hypot(x + 2.0, y - 1.0) < 0.05
+    assert abs((heading - 180.0 + 180) % 360 - 180) < 5  # facing -X

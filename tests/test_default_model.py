@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core import motion
+from core import body_check, motion
 from core.generate import default_checkpoint, get_generator
 from core.scene import PersonSpec, SamplerSettings, SceneRequest
 
@@ -73,3 +73,24 @@ def test_the_named_hand_is_the_one_that_waves(generator, side):
     }
     other = "left" if side == "right" else "right"
     assert up[side] > 0.3 and up[side] > up[other]
+
+
+@pytest.mark.parametrize("name", list(body_check.PATHS))
+def test_a_drawn_path_keeps_the_walker_whole(generator, name):
+    """On the pelvis path, legs as long as without the path, on the floor, facing along the path,
+    never faster than a person (core.body_check's bounds, product defaults)."""
+    frames, path = body_check.PATHS[name]
+    r = body_check.path_case(generator, SamplerSettings(seed=0), frames, path)
+    assert all(r["checks"].values()), r
+
+
+def test_personal_space_moves_people_without_teleporting_them(generator):
+    r = body_check.scene_case(generator, SamplerSettings(seed=0), "circle of 4")
+    assert all(r["checks"].values()), r
+    for person in r["people"]:
+        assert person["largest_pelvis_step"] < 0.3
+
+
+def test_the_first_person_starts_exactly_at_its_placement(generator):
+    r = body_check.scene_case(generator, SamplerSettings(seed=0), "start at")
+    assert all(r["checks"].values()), r
