@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import layout, metrics, motion
+from . import integrity, layout, metrics, motion
 from .evaluate import aggregate, cell, features_of, retrieval_metrics, select, sha256, shown, start_run
 
 REPO = Path(__file__).resolve().parents[1]
@@ -353,6 +353,7 @@ def single_replication(
             sk = skating(js)
             row["foot_skating"] = float(sk.mean())
             row["skating_delta"] = float((sk - skate_none).mean())
+            row.update(integrity.body_means(js))
             if evaluator is not None:
                 e = emb["none"] if s == "none" else emb[(v, s)]
                 none_emb = None if s == "none" else emb["none"]
@@ -377,7 +378,7 @@ def single_replication(
 def real_row(clips: list[Clip], evaluator, reference_emb, batch_size: int, rng) -> dict[str, float]:
     """The real clips themselves: their foot skating and realism (the floor of the realism columns)."""
     joints = [motion.positions_from_features(c.features) for c in clips]
-    row = {"foot_skating": float(skating(joints).mean())}
+    row = {"foot_skating": float(skating(joints).mean()), **integrity.body_means(joints)}
     if evaluator is not None:
         texts_emb = evaluator.embed_texts([c.text for c in clips])
         real_emb = evaluator.embed_motions([c.features[:, None] for c in clips])
@@ -407,6 +408,7 @@ def pair_replication(rep_seed: int, pair: Pair, runner: Runner, settings: list[s
             row.update({f"p{k + 1}_{name}": value for name, value in m.items()})
             row[f"p{k + 1}_foot_skating"] = float(sk[k])
             row[f"p{k + 1}_skating_delta"] = float(sk[k] - sk_none[k])
+            row.update({f"p{k + 1}_{name}": v for name, v in integrity.body_means([js[k]]).items()})
         if s != "none":
             free2 = runner.scene(texts, T, [pair.paths[0], None], seeds, s, pair.interaction)
             row["p1_identical"] = float(np.array_equal(free2[0], js[0]))
@@ -440,7 +442,7 @@ def single_columns(bs: int) -> list[tuple[str, str, int]]:
         ("emb_to_real", "Emb. dist to real ↓", 3),
         ("emb_shift", "Emb. shift vs none", 3),
     ]
-    return cols
+    return cols + [(key, header, 1) for key, header in integrity.BODY_COLUMNS]
 
 
 PAIR_COLUMNS = [
@@ -453,6 +455,8 @@ PAIR_COLUMNS = [
     ("p2_foot_skating", "P2 skating", 3),
     ("p2_skating_delta", "P2 Δ skating", 3),
     ("p1_identical", "P1 bit-identical without P2's path", 2),
+    ("p2_pelvis_speed", "P2 max pelvis (m/s)", 1),
+    ("p2_facing_deg", "P2 facing vs travel (°)", 1),
 ]
 
 

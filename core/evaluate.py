@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import layout, metrics, motion
+from . import integrity, layout, metrics, motion
 from .evaluator import Sample, SampleSource, load_evaluators, weight_paths
 from .provenance import git_commit
 
@@ -123,6 +123,7 @@ def physical_metrics(scenes: list[list[np.ndarray]]) -> dict[str, float]:
     out = {k: float(np.mean(v)) for k, v in per_person.items() if v}
     if inter:
         out["interpenetration"] = float(np.mean(inter))
+    out.update(integrity.body_means([p for people in scenes for p in people]))
     return out
 
 
@@ -171,6 +172,7 @@ PHYSICAL_COLUMNS = [
     ("floating", "Floating ↓"),
     ("penetration", "Ground penetration ↓"),
     ("interpenetration", "Interpenetration ↓"),
+    *integrity.BODY_COLUMNS,
 ]
 
 

@@ -133,3 +133,29 @@ def body_report(positions: np.ndarray, fps: float = layout.FPS) -> BodyReport:
         largest_pelvis_step=largest_step(p[:, 0]),
         facing_error=facing_error(p, fps),
     )
+
+
+BODY_COLUMNS = (  # (key, header) of the whole-body columns every evaluation report carries
+    ("bone_cm", "Bone dev (cm) ↓"),
+    ("floor_cm", "Floor gap (cm)"),
+    ("pelvis_speed", "Max pelvis (m/s)"),
+    ("joint_speed", "Max joint (m/s)"),
+    ("facing_deg", "Facing vs travel (°)"),
+)
+
+
+def body_means(people: list[np.ndarray], fps: float = layout.FPS) -> dict[str, float]:
+    """The whole-body figures averaged over people (joints [F, 22, 3] each): bone-length
+    deviation and floor gap in cm, fastest pelvis and joint in m/s, facing against travel in
+    degrees (over the people who travel)."""
+    reports = [body_report(p, fps) for p in people]
+    facing_values = [r.facing_error for r in reports if np.isfinite(r.facing_error)]
+    out = {
+        "bone_cm": 100 * float(np.mean([r.bone_deviation for r in reports])),
+        "floor_cm": 100 * float(np.mean([r.floor_gap for r in reports])),
+        "pelvis_speed": float(np.mean([r.max_pelvis_speed for r in reports])),
+        "joint_speed": float(np.mean([r.max_joint_speed for r in reports])),
+    }
+    if facing_values:
+        out["facing_deg"] = float(np.mean(facing_values))
+    return out

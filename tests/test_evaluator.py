@@ -448,7 +448,10 @@ def _standing(frames: int, x: float = 0.0, lift: float = 0.0) -> np.ndarray:
 
 def test_physical_metrics_of_constructed_scenes():
     still = evaluate.physical_metrics([[_standing(30)]])
-    assert still == {"foot_skating": 0.0, "floating": 0.0, "penetration": 0.0}
+    assert {k: still[k] for k in ("foot_skating", "floating", "penetration")} == dict.fromkeys(
+        ("foot_skating", "floating", "penetration"), 0.0
+    )
+    assert still["bone_cm"] < 1e-9 and still["pelvis_speed"] == 0.0 and "facing_deg" not in still
     out = evaluate.physical_metrics([[_standing(30), _standing(30, x=3.0, lift=0.5)]])
     assert out["floating"] == pytest.approx(0.5)  # one of the two people floats all the time
     assert out["interpenetration"] == 0.0  # 3 m apart
