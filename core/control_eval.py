@@ -521,7 +521,12 @@ def build_report(result: dict) -> str:
         "## One person",
         "",
         "Foot skating: share of frame transitions in which a grounded toe slides (GMD/OmniControl "
-        "definition, core.metrics). Δ skating is paired per clip and seed against no control. Realism "
+        "definition, core.metrics). Δ skating is paired per clip and seed against no control. The last "
+        "five columns judge the whole body (core.integrity): mean |bone length − skeleton|, the lowest "
+        "joint's height on the median frame, the fastest pelvis and joint over 0.1 s, and the hips' "
+        "facing against the direction of travel where the person moves. Explicit guidance ends with "
+        "the pelvis on the path by construction (its last iterations translate the body onto it), so a "
+        "0.00 cm error says nothing about the body: these columns and Δ skating do. Realism "
         f"through the single-person evaluator: FID against all {r['evaluator'].get('reference')} real "
         f"test people (6× embeddings; few samples, so biased upwards: compare rows), R-precision top-3 "
         f"in batches of {bs} (chance {min(3, bs) / max(bs, 1):.3f}), embedding distance to the real "

@@ -128,7 +128,7 @@ class Trainer:
             if a.hint_weight is not None:
                 model.config.loss_weights["hint"] = a.hint_weight
         elif a.init:  # stage 1 continued from a checkpoint (its architecture, its weights)
-            model = load_checkpoint(a.init).model
+            model = load_checkpoint(a.init).model.without_control_branch()
         else:
             overrides = {
                 "latent_dim": a.latent_dim,

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 from core import train
 from core.data import build, sources
@@ -150,3 +151,15 @@ def test_rare_actions_are_drawn_more_often_with_balance(balance, share):
     assert data.weights[-1] == pytest.approx(share)
     with pytest.raises(ValueError, match="balance"):
         SingleMotionDataset(cache, balance=1.5)
+
+
+def test_stage_one_continued_from_a_merged_checkpoint_leaves_the_control_branch_behind(cache, tmp_path):
+    """The committed default carries a control branch trained against the old generation module:
+    stage 1 continued from it trains the generation module alone, and stage 3 copies a fresh one."""
+    merged = load_checkpoint(_stage_one(cache, tmp_path / "s1")).model.with_control_branch()
+    assert merged.has_control_branch
+    lean = merged.without_control_branch()
+    assert not lean.has_control_branch and lean.config.control_branch is False
+    kept = lean.state_dict()
+    assert all(torch.equal(v, merged.state_dict()[k]) for k, v in kept.items())
+    assert lean.without_control_branch() is lean

@@ -136,6 +136,17 @@ class FreeMotion(nn.Module):
         model.init_spatial_from_generation()
         return model.train(self.training)
 
+    def without_control_branch(self) -> FreeMotion:
+        """This model without its control branch (a new model; one without a branch is returned
+        as it is): stage 1 continued from a merged checkpoint trains the generation module alone."""
+        if not self.has_control_branch:
+            return self
+        model = FreeMotion(replace(self.config, control_branch=False)).to(next(self.parameters()).device)
+        model.load_state_dict(
+            {k: v for k, v in self.state_dict().items() if k.split(".")[0] not in SPATIAL_MODULES}
+        )
+        return model.train(self.training)
+
     def stage_modules(self, stage: int) -> list[nn.Module]:
         if stage == 1:
             return [self.generation]
