@@ -246,6 +246,57 @@ class TextEncoder:
         return out
 
 
+class EmbeddingTable:
+    """A fixed set of strings with their MiniLM vectors, read from a file instead of run: training
+    where the encoder's weights cannot travel (a lent machine takes 64 MiB). Vectors are stored as
+    int8 with one scale a row (their error, about 0.4 % of a unit vector, is far below what
+    separates two captions); a string outside the table is an error, never a silent zero."""
+
+    dim = DIM
+    model_id = MODEL_ID
+
+    def __init__(self, texts: list[str], vectors: torch.Tensor):
+        self._index = {t: i for i, t in enumerate(texts)}
+        self._vectors = vectors.to(torch.float32)
+
+    @classmethod
+    def load(cls, path: str | Path) -> EmbeddingTable:
+        from safetensors import safe_open
+
+        with safe_open(str(path), framework="pt") as f:
+            meta = f.metadata() or {}
+            if meta.get("model_id") != MODEL_ID:
+                raise ValueError(f"{path}: vectors of {meta.get('model_id')!r}, not {MODEL_ID!r}")
+            q, scale = f.get_tensor("vectors"), f.get_tensor("scale")
+        return cls(json.loads(meta["texts"]), q.to(torch.float32) * scale[:, None])
+
+    @staticmethod
+    def save(path: str | Path, texts: list[str], encoder: TextEncoder) -> None:
+        from safetensors.torch import save_file
+
+        texts = list(dict.fromkeys(texts))
+        vectors = encoder.encode(texts)
+        scale = vectors.abs().amax(1).clamp(min=1e-12) / 127
+        q = torch.round(vectors / scale[:, None]).to(torch.int8)
+        save_file(
+            {"vectors": q, "scale": scale}, str(path), {"model_id": MODEL_ID, "texts": json.dumps(texts)}
+        )
+
+    def __len__(self) -> int:
+        return len(self._index)
+
+    def is_cached(self, text: str) -> bool:
+        return text in self._index
+
+    def encode(self, texts: list[str]) -> torch.Tensor:
+        missing = [t for t in texts if t not in self._index]
+        if missing:
+            raise KeyError(f"{len(missing)} strings are not in the embedding table, e.g. {missing[0]!r}")
+        if not texts:
+            return torch.zeros(0, DIM, dtype=torch.float32)
+        return self._vectors[[self._index[t] for t in texts]]
+
+
 _shared: TextEncoder | None = None
 _shared_lock = threading.Lock()
 

@@ -52,10 +52,39 @@ def _relative(path: Path) -> str:
     return str(path.relative_to(REPO)) if path.is_relative_to(REPO) else path.name
 
 
-def lr_at(step: int, total: int, base: float, warmup: int) -> float:
+def draw_batch(data, rng: np.random.Generator, args, normalizer) -> dict:
+    """A collated batch of ``args.batch_size`` crops from ``data``, texts still strings."""
+    # One crop length per batch, uniform over [min_frames, max_frames]: short batches are cheap
+    # on a CPU and every position up to the longest crop still gets trained.
+    data.max_frames = int(rng.integers(args.min_frames, args.max_frames + 1))
+    weights = getattr(data, "weights", None)
+    idx = rng.choice(len(data), args.batch_size, p=weights)
+    return collate([data[int(i)] for i in idx], normalizer)
+
+
+class _Batches(torch.utils.data.IterableDataset):
+    """Endless batches for a DataLoader worker, seeded by the worker and the step it starts at."""
+
+    def __init__(self, data, args, normalizer, step: int):
+        self.data, self.args, self.normalizer, self.step = data, args, normalizer, step
+
+    def __iter__(self):
+        info = torch.utils.data.get_worker_info()
+        worker = info.id if info is not None else 0
+        rng = np.random.default_rng((self.args.seed, self.step, worker))
+        self.data.rng = np.random.default_rng((self.args.seed, self.step, worker, 1))
+        while True:
+            yield draw_batch(self.data, rng, self.args, self.normalizer)
+
+
+def lr_at(step: int, total: int, base: float, warmup: int, time_share: float = 0.0) -> float:
+    """Linear warm-up, then a cosine to zero over the steps or over the time budget (``time_share``:
+    the share of it spent), whichever runs out first: a run capped by minutes still anneals, on
+    any machine, whatever its speed."""
     if step < warmup:
         return base * (step + 1) / warmup
-    return base * 0.5 * (1 + math.cos(math.pi * min(1.0, (step - warmup) / max(1, total - warmup))))
+    progress = max((step - warmup) / max(1, total - warmup), time_share)
+    return base * 0.5 * (1 + math.cos(math.pi * min(1.0, progress)))
 
 
 class Trainer:
@@ -77,7 +106,11 @@ class Trainer:
         self.out.mkdir(parents=True, exist_ok=True)
         self.cache = Cache.load(args.cache)
         self.normalizer = self.cache.normalizer
-        self.encoder = text_module.get_encoder()
+        # A table of pre-computed caption vectors stands in for the encoder where its weights
+        # cannot travel (core.data pack writes one).
+        self.encoder = (
+            text_module.EmbeddingTable.load(args.texts) if args.texts else text_module.get_encoder()
+        )
         data_seed = args.seed * 1000 + self.rank
         if args.stage == 1:
             self.data = SingleMotionDataset(self.cache, "train", seed=data_seed, balance=args.balance)
@@ -109,6 +142,7 @@ class Trainer:
                 torch.distributed.broadcast(t, 0)
             self.ema.load_state_dict(self.model.state_dict())
         self.log_path = self.out / "train.log"
+        self.loader = self._start_loader()
         # Every caption once, up front (a few thousand strings, seconds): later batches only look
         # them up instead of running the text encoder on each new string mid-training.
         self.encoder.encode(self.data.all_texts())
@@ -193,16 +227,27 @@ class Trainer:
     # --- the loop ------------------------------------------------------------------------------
 
     def batch(self) -> dict:
-        return self.with_text(self.samples())
+        if self.loader is None:
+            return self.with_text(self.samples())
+        return self.with_text(next(self.loader))
 
     def samples(self) -> dict:
         """A collated batch of crops, texts still strings."""
-        # One crop length per batch, uniform over [min_frames, max_frames]: short batches are cheap
-        # on a CPU and every position up to the longest crop still gets trained.
-        self.data.max_frames = int(self.rng.integers(self.args.min_frames, self.args.max_frames + 1))
-        weights = getattr(self.data, "weights", None)
-        idx = self.rng.choice(len(self.data), self.args.batch_size, p=weights)
-        return collate([self.data[int(i)] for i in idx], self.normalizer)
+        return draw_batch(self.data, self.rng, self.args, self.normalizer)
+
+    def _start_loader(self):
+        """Batches drawn by ``--loader-workers`` processes ahead of the step (a GPU outruns one
+        Python process assembling crops); each worker draws with its own seed."""
+        if not self.args.loader_workers:
+            return None
+        loader = torch.utils.data.DataLoader(
+            _Batches(self.data, self.args, self.normalizer, self.step),
+            batch_size=None,
+            num_workers=self.args.loader_workers,
+            prefetch_factor=4,
+            persistent_workers=True,
+        )
+        return iter(loader)
 
     def with_text(self, b: dict) -> dict:
         """The batch on the device with its texts embedded into one conditioning vector a sample."""
@@ -221,8 +266,9 @@ class Trainer:
         """One optimiser step on ``batch``; ``lap(name)`` is called after each phase (the bench's
         profile)."""
         a = self.args
+        time_share = getattr(self, "elapsed", 0.0) / (a.minutes * 60) if a.minutes else 0.0
         for g in self.optim.param_groups:
-            g["lr"] = lr_at(self.step, a.steps, a.lr, a.warmup)
+            g["lr"] = lr_at(self.step, a.steps, a.lr, a.warmup, time_share)
         with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.amp):
             loss, terms = self.model.training_loss(batch, a.stage, self.normalizer)
         lap("losses")
@@ -326,6 +372,12 @@ def parse_args(argv=None):
     p.add_argument("--log-every", type=int, default=25)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device")
+    p.add_argument(
+        "--loader-workers", type=int, default=0, help="processes drawing batches ahead (0: in the loop)"
+    )
+    p.add_argument(
+        "--texts", type=Path, help="caption vectors from `python -m core.data pack` instead of the encoder"
+    )
     p.add_argument("--threads", type=int, default=0, help="CPU threads for torch (0 = torch's default)")
     p.add_argument("--resume", action="store_true", help="continue from the run folder's last state")
     p.add_argument(

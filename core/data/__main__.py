@@ -70,7 +70,33 @@ def main(argv: list[str] | None = None) -> int:
     m = sub.add_parser("measure-skeleton", help="median bone lengths of the mapped Bandai-Namco skeleton")
     m.add_argument("--data", type=Path, default=DEFAULT_DATA)
     m.add_argument("--clips", type=int, default=200)
+    k = sub.add_parser("pack", help="a compact copy of the cache (positions, manifest, caption vectors)")
+    k.add_argument("--cache", type=Path, default=DEFAULT_CACHE)
+    k.add_argument("--out", type=Path, required=True)
+    k.add_argument("--splits", nargs="+", help="only these splits' clips (default: all)")
+    u = sub.add_parser("unpack", help="rebuild a cache from `pack`'s output")
+    u.add_argument("packed", type=Path)
+    u.add_argument("--out", type=Path, default=DEFAULT_CACHE)
     args = parser.parse_args(argv)
+
+    if args.command in ("pack", "unpack"):
+        from . import pack
+
+        if args.command == "unpack":
+            manifest = pack.unpack(args.packed, args.out)
+            print(f"unpacked {len(manifest['clips'])} clips into {args.out}")
+            return 0
+        if not (args.cache / "manifest.json").exists():
+            print(f"error: no cache at {args.cache}: build it first", file=sys.stderr)
+            return 2
+        pack.pack(args.cache, args.out, tuple(args.splits) if args.splits else None)
+        from ..text import EmbeddingTable, get_encoder
+
+        texts = pack.training_texts(args.cache)
+        EmbeddingTable.save(args.out / "texts.safetensors", texts, get_encoder())
+        size = sum(f.stat().st_size for f in args.out.iterdir())
+        print(f"packed {args.cache} into {args.out}: {size / 1e6:.1f} MB, {len(texts)} caption vectors")
+        return 0
 
     from . import build, sources
 
