@@ -190,8 +190,9 @@ def test_a_packed_cache_trains_with_caption_vectors_and_loader_workers(cache, tm
     pack.unpack(packed, unpacked)
     a = load_file(str(cache / "features.safetensors"))
     b = load_file(str(unpacked / "features.safetensors"))
-    assert np.abs(a["features"][:, layout.POSITIONS] - b["features"][:, layout.POSITIONS]).max() <= pack.STEP + 1e-6
-    assert np.abs(a["features"][:, layout.ROTATIONS] - b["features"][:, layout.ROTATIONS]).mean() < 0.01
+    pos, rot = layout.POSITIONS, layout.ROTATIONS
+    assert np.abs(a["features"][:, pos] - b["features"][:, pos]).max() <= pack.STEP + 1e-6
+    assert np.abs(a["features"][:, rot] - b["features"][:, rot]).mean() < 0.01
     assert np.array_equal(a["mean"], b["mean"])
     table = EmbeddingTable.load(packed / "texts.safetensors")
     exact = get_encoder().encode(texts[:3])
