@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from . import layout, motion
+from . import layout, motion, planting
 from .data.captions import mirror_text
 from .model.checkpoint import Checkpoint, load_checkpoint
 from .model.control import ControlSignal, Spacing, explicit_guidance
@@ -310,7 +310,8 @@ class Generator:
                     feats = self._place(feats, spec.placement, R_world, t_world)
                 generated.append(feats)
         out = [
-            self._to_world(f, spec.text, R_world, t_world) for f, spec in zip(generated, people, strict=True)
+            self._to_world(f, spec.text, R_world, t_world, s.plant_feet)
+            for f, spec in zip(generated, people, strict=True)
         ]
         shared = [f"The interaction text: {w}." for w in self.encoder.warnings(request.interaction_text)]
         for k, (person, spec) in enumerate(zip(out, people, strict=True), 1):
@@ -326,7 +327,7 @@ class Generator:
         return motion.rigid(canon, R, target)
 
     @staticmethod
-    def _to_world(feats: np.ndarray, text: str, R_world, t_world) -> PersonMotion:
+    def _to_world(feats: np.ndarray, text: str, R_world, t_world, plant: bool = True) -> PersonMotion:
         positions = motion.positions_from_features(feats) @ R_world.T + t_world
         # Stand on the floor: the lowest joint of the clip's typical frame touches y = 0.
         lowest = positions[..., 1].min(axis=1)
@@ -335,10 +336,15 @@ class Generator:
         # The network's joints may stretch bones by a few millimetres from frame to frame; the
         # returned joints are their projection onto one rigid skeleton, exactly what a rig keys.
         rigid = motion.forward_kinematics(dec.rotations, dec.positions[:, 0], dec.offsets)
+        rotations = dec.rotations
+        if plant:  # feet held where the contacts say they are down; the legs re-solved to reach
+            planted = planting.plant_positions(rigid, dec.contacts)
+            rotations = motion.inverse_kinematics(planted, dec.offsets)
+            rigid = motion.forward_kinematics(rotations, dec.positions[:, 0], dec.offsets)
         return PersonMotion(
             text=text,
             positions=rigid,
-            rotations=dec.rotations,
+            rotations=rotations,
             root_translation=dec.positions[:, 0].copy(),
             contacts=dec.contacts,
             offsets=dec.offsets,
