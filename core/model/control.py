@@ -46,19 +46,24 @@ def pelvis_ground(x0: torch.Tensor, mean, std, joint: int = 0) -> torch.Tensor:
     return pos.view(-1, 22, 3)[:, joint][:, [0, 2]]
 
 
-def shift_ground(x0: torch.Tensor, delta: torch.Tensor, mean, std) -> torch.Tensor:
-    """x0 [T, 262] normalised with the whole body moved by delta [T, 2] (x, z) on each frame; the
-    velocities follow the moved positions."""
+def move_joints(x0: torch.Tensor, shift: torch.Tensor, std) -> torch.Tensor:
+    """x0 [T, 262] normalised with every joint moved by ``shift`` [T, 22, 3] metres; the velocities
+    follow the moved positions (their disagreement with the positions stays what it was)."""
     T = x0.shape[0]
-    shift = torch.zeros(T, 22, 3, dtype=x0.dtype)
-    shift[:, :, 0] = delta[:, None, 0]
-    shift[:, :, 2] = delta[:, None, 1]
     vel_shift = torch.zeros_like(shift)
     vel_shift[:-1] = shift[1:] - shift[:-1]
     out = x0.clone()
-    out[:, layout.POSITIONS] += shift.view(T, -1) / std[layout.POSITIONS]
-    out[:, layout.VELOCITIES] += vel_shift.view(T, -1) / std[layout.VELOCITIES]
+    out[:, layout.POSITIONS] += shift.reshape(T, -1) / std[layout.POSITIONS]
+    out[:, layout.VELOCITIES] += vel_shift.reshape(T, -1) / std[layout.VELOCITIES]
     return out
+
+
+def shift_ground(x0: torch.Tensor, delta: torch.Tensor, mean, std) -> torch.Tensor:
+    """x0 [T, 262] normalised with the whole body moved by delta [T, 2] (x, z) on each frame."""
+    shift = torch.zeros(x0.shape[0], 22, 3, dtype=x0.dtype)
+    shift[:, :, 0] = delta[:, None, 0]
+    shift[:, :, 2] = delta[:, None, 1]
+    return move_joints(x0, shift, std)
 
 
 def spread(mask: torch.Tensor) -> torch.Tensor:
@@ -135,13 +140,7 @@ def turn_bodies(x0: torch.Tensor, angle: torch.Tensor, mean, std) -> torch.Tenso
     moved = pos.clone()
     moved[..., 0] = pos[:, :1, 0] + rel[..., 0] * c + rel[..., 2] * s
     moved[..., 2] = pos[:, :1, 2] - rel[..., 0] * s + rel[..., 2] * c
-    shift = moved - pos
-    vel_shift = torch.zeros_like(shift)
-    vel_shift[:-1] = shift[1:] - shift[:-1]
-    out = x0.clone()
-    out[:, layout.POSITIONS] += shift.view(T, -1) / std[layout.POSITIONS]
-    out[:, layout.VELOCITIES] += vel_shift.view(T, -1) / std[layout.VELOCITIES]
-    return out
+    return move_joints(x0, moved - pos, std)
 
 
 def facing_step(
