@@ -181,6 +181,8 @@ def build_plan(scene) -> Plan:
             guidance_scale=sampler.guidance_scale,
             control_strength=sampler.control_strength,
             min_distance=sampler.min_distance,
+            face_path=sampler.face_path,
+            plant_feet=sampler.plant_feet,
             precision=preferences.precision(),
         ),
     )
@@ -283,6 +285,7 @@ def apply(context, plan: Plan, motions) -> str:
         raise InvalidInput(f"Expected {len(plan.characters)} motions, got {len(motions)}.")
     scene = bpy.data.scenes.get(plan.scene) or context.scene
     scene_fps = scene.render.fps / scene.render.fps_base
+    plant = plan.request.settings.plant_feet  # the rig is planted as the motion was, or not at all
     # First what can fail without touching the file: the targets (still there?) and their solves.
     targets, channels = [], []
     for character, motion in zip(plan.characters, motions, strict=True):
@@ -296,7 +299,9 @@ def apply(context, plan: Plan, motions) -> str:
                 )
         targets.append(armature)
         channels.append(
-            retarget.solve(armature, motion, character.bone_map) if armature is not None else None
+            retarget.solve(armature, motion, character.bone_map, plant_feet=plant)
+            if armature is not None
+            else None
         )
     written = _Written()
     keyed = []
@@ -306,7 +311,9 @@ def apply(context, plan: Plan, motions) -> str:
             if armature is None:
                 armature = rig.create_rig(character.name, motion.offsets)
                 written.objects.append(armature)
-                channels[k] = retarget.solve(armature, motion, bone_maps.detect_bone_map(armature))
+                channels[k] = retarget.solve(
+                    armature, motion, bone_maps.detect_bone_map(armature), plant_feet=plant
+                )
             animation = armature.animation_data
             previous = animation.action if animation is not None else None
             previous_slot = animation.action_slot if previous is not None else None

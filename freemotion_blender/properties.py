@@ -187,6 +187,25 @@ SAMPLER_SETTINGS = {
             subtype="DISTANCE",
         ),
     ),
+    "face_path": (
+        BoolProperty,
+        dict(
+            name="Face Along Path",
+            description=(
+                "Characters with a path or way-points turn to face where they go while moving; off, "
+                "their facing is the model's own"
+            ),
+            default=SAMPLER_DEFAULTS.face_path,
+        ),
+    ),
+    "plant_feet": (
+        BoolProperty,
+        dict(
+            name="Plant Feet",
+            description="Hold a foot still while the motion says it is on the ground (no sliding feet)",
+            default=SAMPLER_DEFAULTS.plant_feet,
+        ),
+    ),
 }
 
 
