@@ -30,10 +30,8 @@ EMB_SCALE = 6.0  # FID and Diversity embeddings are multiplied by this
 EVAL_BATCH_SIZE = 96  # R-precision / MM-Dist batches ("fixed to 96!!"), drop_last
 R_PRECISION_TOP_K = 3
 DIVERSITY_PAIRS = 300
-MM_NUM_PROMPTS = 100
 MM_NUM_REPEATS = 30
 MM_NUM_TIMES = 10
-REPLICATIONS = 20
 CI_Z = 1.96
 FID_IMAG_TOL = 1e-3  # the reference rejects imaginary parts of sqrtm larger than this
 

@@ -60,7 +60,6 @@ MIRROR_INDEX = tuple(_SWAP.get(j, j) for j in range(NUM_JOINTS))
 FOOT_JOINTS = (7, 10, 8, 11)
 FOOT_HEIGHT_THRESHOLDS = (0.12, 0.05, 0.12, 0.05)
 FOOT_VELOCITY_THRESHOLD = 0.001  # squared metres per frame
-FACE_JOINTS = (2, 1, 17, 16)  # right hip, left hip, right shoulder, left shoulder
 HEAD = 15
 PELVIS = 0
 

@@ -30,11 +30,6 @@ def load(name: str) -> ModuleType:
     return importlib.import_module(f"core.{name}")
 
 
-def torch_installed() -> bool:
-    """True when torch can be imported, found without importing it (that takes seconds)."""
-    return importlib.util.find_spec("torch") is not None
-
-
 scene = load("scene")
 skeleton = load("skeleton")
 layout = load("layout")

@@ -263,7 +263,6 @@ DAZ_SALSA = BoneMap(
 )
 
 PRESETS = (OWN, MIXAMO, RIGIFY, RIGIFY_METARIG, BANDAI_NAMCO, CMU_CC_BASE, DAZ_SALSA)
-PRESET_BY_NAME = {preset.name: preset for preset in PRESETS}
 
 
 def _prefixes(preset: BoneMap, names: set[str]) -> list[str]:

@@ -35,10 +35,6 @@ CHARACTER_COLORS = (
 )
 
 
-class CLIError(Exception):
-    """A failure outside generation (an unwritable output path, a failed render)."""
-
-
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="python -m freemotion_blender.cli",
@@ -357,7 +353,7 @@ def main(argv: list[str] | None = None) -> int:
     except core_scene.GenerationError as exc:
         print(f"freemotion: error: {exc}", file=sys.stderr)
         return 1
-    except (CLIError, OSError, RuntimeError) as exc:
+    except (OSError, RuntimeError) as exc:
         print(f"freemotion: error: {type(exc).__name__}: {exc}".replace("\n", " "), file=sys.stderr)
         return 1
     finally:

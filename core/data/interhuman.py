@@ -32,7 +32,6 @@ MIN_COLUMNS = ROTATION_COLUMNS.stop  # 312
 # z-up -> y-up, a -90 degree rotation about x: x' = x, y' = z, z' = -y.
 Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
-LAYOUTS = ("freemotion", "intergen")
 
 
 def load_person(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
