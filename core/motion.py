@@ -261,7 +261,7 @@ def mirror_features(features: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 # Consistency of positions and velocities
 
-RECONCILE_WEIGHT = 16.0  # velocity term against position term; measured on generated walks/dances
+RECONCILE_WEIGHT = 48.0  # velocity term against position term; measured on generated walks, dances, crowds
 
 
 def reconcile(features: np.ndarray, weight: float = RECONCILE_WEIGHT) -> np.ndarray:

@@ -33,7 +33,6 @@ MIN_COLUMNS = ROTATION_COLUMNS.stop  # 312
 Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
 
-
 def load_person(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """One processed InterHuman person file -> (positions [T,22,3] y-up metres, rotations6d [T,21,6]).
 
