@@ -38,6 +38,15 @@ def tiny_checkpoint(tmp_path_factory) -> Path:
     return weights
 
 
+@pytest.fixture
+def empty_scene():
+    """Blender's empty factory scene, fresh for the test (real-bpy tests of the add-on's parts)."""
+    import bpy
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    yield
+
+
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     if not SHARED_DATA.is_dir():

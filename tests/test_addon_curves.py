@@ -11,13 +11,7 @@ bpy = pytest.importorskip("bpy")
 
 from freemotion_blender import curves  # noqa: E402
 
-pytestmark = pytest.mark.bpy
-
-
-@pytest.fixture(autouse=True)
-def empty_scene():
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    yield
+pytestmark = [pytest.mark.bpy, pytest.mark.usefixtures("empty_scene")]
 
 
 def curve_object(points, kind: str = "POLY", cyclic: bool = False, name: str = "Path"):

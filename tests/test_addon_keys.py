@@ -12,13 +12,7 @@ import mathutils  # noqa: E402
 from core.skeleton import JOINT_NAMES, model_to_blender  # noqa: E402
 from freemotion_blender import bone_maps, keyframes, retarget, rig  # noqa: E402
 
-pytestmark = pytest.mark.bpy
-
-
-@pytest.fixture(autouse=True)
-def empty_scene():
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    yield
+pytestmark = [pytest.mark.bpy, pytest.mark.usefixtures("empty_scene")]
 
 
 def keyed_rig(frames: int = 60, seed: int = 0):

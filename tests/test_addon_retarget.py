@@ -19,13 +19,7 @@ import addon_utils  # noqa: E402  (on sys.path once bpy is imported)
 from core.skeleton import JOINT_INDEX, JOINT_NAMES, PARENTS, model_to_blender  # noqa: E402
 from freemotion_blender import bone_maps, keyframes, retarget, rig  # noqa: E402
 
-pytestmark = pytest.mark.bpy
-
-
-@pytest.fixture(autouse=True)
-def empty_scene():
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    yield
+pytestmark = [pytest.mark.bpy, pytest.mark.usefixtures("empty_scene")]
 
 
 def posed_heads(obj, bones, frame: int) -> np.ndarray:
