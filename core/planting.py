@@ -27,6 +27,7 @@ PLANT_EASE_STEP = 0.03  # metres a frame an eased foot may move on top of its ow
 PLANT_EASE_MAX = 15  # frames
 PLANT_MERGE_GAP = 2  # frames: contacts this close are one
 CONTACT_THRESHOLD = 0.5
+PLANT_MAX_STEP = 0.08  # metres a frame the planting correction may change (2.4 m/s at 30 fps)
 
 
 def contact_spans(down: np.ndarray, merge: int = PLANT_MERGE_GAP) -> list[tuple[int, int]]:
@@ -40,6 +41,19 @@ def contact_spans(down: np.ndarray, merge: int = PLANT_MERGE_GAP) -> list[tuple[
         else:
             spans.append((int(first), int(last)))
     return spans
+
+
+def rate_limited(correction: np.ndarray, step: float = PLANT_MAX_STEP) -> np.ndarray:
+    """The per-frame ground correction [F, 2] changed by at most ``step`` metres a frame: where
+    two plants meet too close for an ease (or a held foot lets go far from its own path) the foot
+    catches up over a few frames instead of jumping."""
+    out = np.array(correction, dtype=np.float64, copy=True)
+    for t in range(1, len(out)):
+        change = out[t] - out[t - 1]
+        norm = float(np.hypot(*change))
+        if norm > step:
+            out[t] = out[t - 1] + change * (step / norm)
+    return out
 
 
 def _slide(ground: np.ndarray) -> float:
@@ -118,12 +132,13 @@ def plant_positions(
             if _slide(ground[first : last + 1]) <= reach
         ]
         offset, weight = plant_offsets(spans, ground, blend)
-        frames = np.nonzero(weight > 0)[0]
+        correction = rate_limited(weight[:, None] * offset)
+        frames = np.nonzero(np.abs(correction).sum(-1) > 0)[0]
         if frames.size == 0:
             continue
         H, K, A = P[frames, hip], P[frames, knee], P[frames, ankle]
         goal = A.copy()
-        goal[:, [0, 2]] += weight[frames, None] * offset[frames]
+        goal[:, [0, 2]] += correction[frames]
         l1 = np.linalg.norm(K - H, axis=-1)
         l2 = np.linalg.norm(A - K, axis=-1)
         reach = goal - H

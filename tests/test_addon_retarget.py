@@ -178,7 +178,9 @@ def test_foot_planting_lowers_sliding():
     keyframes.write_action(obj, retarget.solve(obj, motion, bone_map, plant_feet=True), "Slider", 1, 30)
     planted = ankle_slide(obj, motion, bone_map)
     assert sliding > 0.01
-    assert planted < 0.25 * sliding
+    # Not to zero: the root outruns the legs by 1.6 m/s, and the planting correction may change by
+    # at most core.planting.PLANT_MAX_STEP a frame (no pops), so a foot this far off catches up.
+    assert planted < 0.5 * sliding
     # Planting moves legs only: the pelvis and the arms stay where they were generated.
     keep = ["pelvis", "spine3", "left_wrist", "right_wrist", "head"]
     np.testing.assert_allclose(
