@@ -202,7 +202,9 @@ def run(checkpoint: Path, seeds: int, steps: int, log=print) -> dict:
 
 def _fmt(v) -> str:
     if isinstance(v, float):
-        return "—" if math.isnan(v) else f"{v:.3g}"
+        if math.isnan(v):
+            return "—"
+        return f"{v:.3g}" if v != 0 else "0"  # no "-0" from a rounded -0.0
     if isinstance(v, list):
         return "/".join(_fmt(x) for x in v)
     return str(v)
