@@ -51,7 +51,8 @@ def pack(cache: Path, out: Path, splits: tuple[str, ...] | None = None) -> dict:
         manifest["synthetic_pairs"] = [p for p in manifest["synthetic_pairs"] if p["split"] in splits]
     features = tensors["features"]
     firsts, steps = [], []
-    for start, frames in segments(manifest):
+    spans = segments(manifest)
+    for start, frames in spans:
         pos = _positions(features[start : start + frames])
         rel = pos.copy()
         rel[:, 1:] -= pos[:, :1]
@@ -69,7 +70,7 @@ def pack(cache: Path, out: Path, splits: tuple[str, ...] | None = None) -> dict:
         "format": FORMAT,
         "step": STEP,
         "rows": int(len(features)),
-        "segments": segments(manifest),
+        "segments": spans,
         "mean": tensors["mean"].tolist(),
         "std": tensors["std"].tolist(),
         "manifest": manifest,

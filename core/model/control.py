@@ -40,10 +40,14 @@ class ControlSignal:
         return bool(self.mask.any())
 
 
+def joint_positions(x0: torch.Tensor, mean, std) -> torch.Tensor:
+    """Joint positions [T, 22, 3] in metres from normalised features x0 [T, 262]."""
+    return (x0[:, layout.POSITIONS] * std[layout.POSITIONS] + mean[layout.POSITIONS]).view(-1, 22, 3)
+
+
 def pelvis_ground(x0: torch.Tensor, mean, std, joint: int = 0) -> torch.Tensor:
     """(x, z) of ``joint`` per frame [T, 2] in metres, from normalised features x0 [T, 262]."""
-    pos = x0[:, layout.POSITIONS] * std[layout.POSITIONS] + mean[layout.POSITIONS]
-    return pos.view(-1, 22, 3)[:, joint][:, [0, 2]]
+    return joint_positions(x0, mean, std)[:, joint][:, [0, 2]]
 
 
 def move_joints(x0: torch.Tensor, shift: torch.Tensor, std) -> torch.Tensor:
@@ -124,8 +128,8 @@ def path_heading(signal: ControlSignal, window: int = 3) -> tuple[torch.Tensor, 
 
 def body_heading(x0: torch.Tensor, mean, std) -> torch.Tensor:
     """Heading [T] of the hips' forward direction (up × (right hip − left hip))."""
-    pos = (x0[:, layout.POSITIONS] * std[layout.POSITIONS] + mean[layout.POSITIONS]).view(-1, 22, 3)
-    across = pos[:, 2] - pos[:, 1]
+    across = joint_positions(x0, mean, std)
+    across = across[:, 2] - across[:, 1]
     return torch.atan2(across[:, 2], -across[:, 0])
 
 
@@ -133,8 +137,7 @@ def turn_bodies(x0: torch.Tensor, angle: torch.Tensor, mean, std) -> torch.Tenso
     """x0 [T, 262] normalised with each frame's body turned by ``angle`` [T] radians about the
     vertical through its pelvis; velocities follow the moved positions, the local rotations (the
     root's is not stored) are unchanged."""
-    T = x0.shape[0]
-    pos = (x0[:, layout.POSITIONS] * std[layout.POSITIONS] + mean[layout.POSITIONS]).view(T, 22, 3)
+    pos = joint_positions(x0, mean, std)
     rel = pos - pos[:, :1]
     c, s = torch.cos(angle)[:, None], torch.sin(angle)[:, None]
     moved = pos.clone()
