@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from . import layout, motion, planting
-from .data.captions import mirror_text
+from .conditioning import nearest_people, pelvis_ground
 from .model.checkpoint import Checkpoint, load_checkpoint
 from .model.control import ControlSignal, Spacing, explicit_guidance
 from .model.implicit import hint_from_signal
@@ -38,6 +38,7 @@ from .scene import (
     SceneRequest,
 )
 from .text import get_encoder
+from .text_mirror import mirror_text
 
 WEIGHTS = Path(__file__).resolve().parent / "weights"
 DEFAULT_NAME = "freemotion_default"
@@ -105,6 +106,7 @@ def validate(request: SceneRequest) -> None:
     _number(s.eta, "DDIM eta", 0.0, 1.0)
     _number(s.control_strength, "The path strength", 0.0, 10.0)
     _number(s.min_distance, "The distance kept between people (m)", 0.0, 10.0)
+    _integer(s.max_conditions, "The number of people each person reacts to", 0, 10_000)
     if s.precision not in PRECISIONS:
         raise InvalidInput(f"Precision must be one of {', '.join(PRECISIONS)}, not {s.precision!r}.")
     for k, p in enumerate(request.people, 1):
@@ -185,7 +187,10 @@ class Generator:
         seed: int,
         signal: ControlSignal | None,
         on_step,
+        neighbours: list[np.ndarray] | None = None,
     ) -> np.ndarray:
+        """``conditions`` are the people the interaction module reads; ``neighbours`` (default:
+        the same) the people personal space keeps this one away from."""
         T = spec.frames
         mask = torch.ones(1, T, dtype=torch.bool)
         kwargs = {"mask": mask, "cond": None, "cond_mask": None}
@@ -222,7 +227,8 @@ class Generator:
         gen = torch.Generator().manual_seed(int(seed))
         noise = torch.randn(1, T, layout.FEATURE_DIM, generator=gen)
         steer = signal if settings.explicit_control else None
-        spacing = Spacing.from_features(conditions, T, settings.min_distance)
+        others = conditions if neighbours is None else neighbours
+        spacing = Spacing.from_features(others, T, settings.min_distance)
         guidance = None
         if steer is not None or spacing is not None:
             guidance = explicit_guidance(
@@ -280,7 +286,11 @@ class Generator:
                     if progress is not None:
                         progress(k, len(people), i + 1, n)
 
-                signal = None
+                signal, anchor = None, None
+                if spec.placement is not None and k > 0:
+                    anchor = ((np.array([spec.placement.x, 0.0, spec.placement.z]) - t_world) @ R_world)[
+                        None, [0, 2]
+                    ]
                 if spec.path is not None:
                     path = np.asarray(spec.path, dtype=np.float64)
                     ok = np.isfinite(path).all(axis=1)
@@ -289,16 +299,20 @@ class Generator:
                     signal = ControlSignal(
                         torch.tensor(local[:, [0, 2]], dtype=torch.float32), torch.from_numpy(ok)
                     )
+                    anchor = local[ok][:, [0, 2]]  # a path wins over a placement
                 seed = spec.seed if spec.seed is not None else s.seed + 7919 * k
-                text, interaction, conditions = spec.text, request.interaction_text, generated
+                text, interaction, neighbours = spec.text, request.interaction_text, generated
+                chosen = nearest_people([pelvis_ground(f) for f in generated], anchor, s.max_conditions)
+                conditions = [generated[i] for i in chosen]
                 flip = s.mirror_left_prompts and leads_with_left(f"{text} {interaction}")
                 if flip:  # generate the mirror image of the request, then mirror the result back
                     text, interaction = mirror_text(text), mirror_text(interaction)
-                    conditions = [motion.mirror_features(c) for c in generated]
+                    conditions = [motion.mirror_features(c) for c in conditions]
+                    neighbours = [motion.mirror_features(c) for c in generated]
                     if signal is not None:
                         signal.targets = signal.targets * torch.tensor([-1.0, 1.0])
                 feats = self._sample_person(
-                    spec, self._text(text, interaction), conditions, s, seed, signal, on_step
+                    spec, self._text(text, interaction), conditions, s, seed, signal, on_step, neighbours
                 )
                 if flip:
                     feats = motion.mirror_features(feats)

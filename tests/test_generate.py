@@ -242,3 +242,20 @@ def test_prompts_the_encoder_cannot_read_come_back_with_a_warning(tiny_checkpoin
         SceneRequest(people[2:], "человек машет рукой", SamplerSettings(steps=1)), tiny_checkpoint
     )
     assert shared[0].warnings[0].startswith("The interaction text: most of the prompt is unknown")
+
+
+def test_conditioning_on_the_nearest_k_equals_everyone_when_k_covers_them(tiny_checkpoint):
+    full = generate.generate_scene(request(4, max_conditions=0), tiny_checkpoint)
+    covered = generate.generate_scene(request(4, max_conditions=3), tiny_checkpoint)
+    bounded = generate.generate_scene(request(4, max_conditions=1), tiny_checkpoint)
+    assert all(np.array_equal(a.positions, b.positions) for a, b in zip(full, covered, strict=True))
+    # Persons 1 and 2 have at most one earlier person; persons 3 and 4 read fewer than before.
+    assert np.array_equal(full[1].positions, bounded[1].positions)
+    assert not np.allclose(full[3].positions, bounded[3].positions)
+
+
+def test_bounded_conditioning_still_keeps_everyone_apart(tiny_checkpoint):
+    out = generate.generate_scene(request(3, max_conditions=1, min_distance=1.5), tiny_checkpoint)
+    pelvis = [p.positions[:, 0, [0, 2]] for p in out]
+    for j in range(2):
+        assert np.linalg.norm(pelvis[2] - pelvis[j], axis=-1).min() > 1.5 - 1e-3
