@@ -9,15 +9,16 @@ placed (three SMPL spine joints on a two-joint spine, for example). An End Site 
 Where the canonical trunk joints sit. SMPL's mean body, measured as a fraction of the height
 from the hip-joint line (the midpoint of the two hip joints) up to the neck, has the pelvis at
 0.15, spine1 at 0.33, spine2 at 0.56, spine3 at 0.64 (and the shoulders at 0.93). Each source
-preset below places pelvis and spine1-3 at those fractions of *its* hip-line-to-neck height, so
+preset places pelvis and spine1-3 at those fractions of *its* hip-line-to-neck height, so
 every source yields the same trunk proportions (and about those of InterHuman's SMPL bodies). The
-weights were worked out from each rig's measured joint heights (given beside each preset); the
+weights were worked out from each rig's measured joint heights (given in each rig's notes); the
 test suite re-measures them on the real files. Limbs, neck and head are the rig's own joints.
 
 SMPL's ``left_foot``/``right_foot`` (joints 10/11) are at the ball of the foot (toe base); the
 ankles are joints 7/8.
 
-The preset data live in :data:`PRESET_DATA`, one place, like Rigify's naming tables.
+The presets are the data rigs of ``core/rigs.json`` (:mod:`core.rig_table`), the one table of rig
+names that the add-on's retargeting reads too; the measured fractions are in its notes.
 """
 
 from __future__ import annotations
@@ -30,10 +31,11 @@ from pathlib import Path
 
 import numpy as np
 
+from . import rig_table
 from .bvh import Clip
 from .skeleton import FOOT_JOINTS, HEAD, JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, blender_to_model
 
-END_SITE_SUFFIX = "/end"
+END_SITE_SUFFIX = rig_table.END_SITE_SUFFIX
 
 # A person's height is about this multiple of (head joint height - lowest foot joint height)
 # when standing: SMPL's head joint sits ~0.155 m under the crown of a 1.70 m body and its
@@ -53,194 +55,6 @@ DEFAULT_HEIGHT = 1.70
 
 class JointMapError(ValueError):
     """A joint map that does not fit a skeleton, or a map file that is malformed."""
-
-
-# Canonical joints that come in left/right pairs, keyed by their side-free stem.
-_SIDED = ("hip", "knee", "ankle", "foot", "collar", "shoulder", "elbow", "wrist")
-
-# Each preset: metres per source unit (None: unknown), side tokens, trunk joints, limb name
-# patterns ("{s}" is the side token) and, optionally, extra names detect() must see ("require").
-# A spec is a joint name, {name: weight}, or a list of alternatives (the first that fits).
-PRESET_DATA: dict[str, dict] = {
-    # Bandai-Namco Research Motion Dataset 1 and 2 (Maya-style, 6 channels on every joint).
-    # joint_Root stays at the origin; Hips carries the body. Measured hip-line-to-neck fractions:
-    # Hips 0.051, Spine 0.414, Chest 0.622, Neck 1.0 (hip line to neck 43.2 cm).
-    "bandai-namco": {
-        "unit_scale": 0.01,
-        "sides": ("L", "R"),
-        "trunk": {
-            "pelvis": {"Hips": 0.73, "Spine": 0.27},
-            "spine1": {"Hips": 0.23, "Spine": 0.77},
-            "spine2": {"Spine": 0.30, "Chest": 0.70},
-            "spine3": "Chest",  # 0.622, within 0.02 of SMPL's 0.64
-            "neck": "Neck",
-            "head": "Head",
-        },
-        "limbs": {
-            "hip": "UpperLeg_{s}",
-            "knee": "LowerLeg_{s}",
-            "ankle": "Foot_{s}",
-            "foot": "Toes_{s}",
-            "collar": "Shoulder_{s}",
-            "shoulder": "UpperArm_{s}",
-            "elbow": "LowerArm_{s}",
-            "wrist": "Hand_{s}",
-        },
-        "description": "Bandai-Namco Research Motion Dataset (joint_Root, Hips, Spine, Chest, ...)",
-    },
-    # CMU data retargeted onto a Reallusion CC_Base rig (/shared/data/cmu). CC_Base_Hip is the
-    # root (RL_BoneRoot above it in some exports) with CC_Base_Pelvis at the same point; twist,
-    # share, finger and face bones are ignored. Measured fractions: Hip 0.040, Waist 0.182,
-    # Spine01 0.248, Spine02 0.513, NeckTwist01 1.0 (hip line to neck 55.8 cm). The neck is the
-    # base of the neck chain (NeckTwist01); its middle joint NeckTwist02 sits 3.8 cm higher.
-    "cmu-cc-base": {
-        "unit_scale": 0.01,
-        "sides": ("L", "R"),
-        "trunk": {
-            "pelvis": {"CC_Base_Hip": 0.23, "CC_Base_Waist": 0.77},
-            "spine1": {"CC_Base_Spine01": 0.69, "CC_Base_Spine02": 0.31},
-            "spine2": {"CC_Base_Spine02": 0.90, "CC_Base_NeckTwist01": 0.10},
-            "spine3": {"CC_Base_Spine02": 0.74, "CC_Base_NeckTwist01": 0.26},
-            "neck": "CC_Base_NeckTwist01",
-            "head": "CC_Base_Head",
-        },
-        "limbs": {
-            "hip": "CC_Base_{s}_Thigh",
-            "knee": "CC_Base_{s}_Calf",
-            "ankle": "CC_Base_{s}_Foot",
-            "foot": "CC_Base_{s}_ToeBase",
-            "collar": "CC_Base_{s}_Clavicle",
-            "shoulder": "CC_Base_{s}_Upperarm",
-            "elbow": "CC_Base_{s}_Forearm",
-            "wrist": "CC_Base_{s}_Hand",
-        },
-        "description": "Reallusion CC_Base rig (CC_Base_Hip, CC_Base_Waist, CC_Base_Spine01, ...)",
-    },
-    # Daz/Poser-style rig of the CMU salsa captures (hip, abdomen, chest, neck, head, lCollar,
-    # lShldr, lForeArm, lHand, lButtock, lThigh, lShin, lFoot). The hip joints are lThigh/rThigh,
-    # where the leg rotates; lButtock is a helper 1.3 cm above it. The hip root sits 2 cm *below*
-    # the hip line, so the pelvis is lifted half way up the hip bone. There is no toe joint: the
-    # End Site under lFoot is 13 cm ahead of the ankle, at the ball of the foot. Unit unknown (the
-    # data were rescaled): scale by measured height. Measured fractions: hip -0.052, abdomen
-    # 0.346, chest 0.571, neck 1.0 (hip line to neck 0.40 units).
-    "daz": {
-        "unit_scale": None,
-        "sides": ("l", "r"),
-        "trunk": {
-            "pelvis": {"hip": 0.49, "abdomen": 0.51},
-            "spine1": "abdomen",  # 0.346 against SMPL's 0.33
-            "spine2": "chest",  # 0.571 against 0.56
-            "spine3": {"chest": 0.84, "neck": 0.16},
-            "neck": "neck",
-            "head": "head",
-        },
-        "limbs": {
-            "hip": "{s}Thigh",
-            "knee": "{s}Shin",
-            "ankle": "{s}Foot",
-            "foot": ["{s}Toe", "{s}Foot/end"],
-            "collar": "{s}Collar",
-            "shoulder": "{s}Shldr",
-            "elbow": "{s}ForeArm",
-            "wrist": "{s}Hand",
-        },
-        "description": "Daz/Poser-style rig (hip, abdomen, chest, lCollar, lShldr, lThigh, lShin, ...)",
-    },
-    # CMU's original ASF/AMC skeleton exported to BVH with its bone names (root or hip, lowerback,
-    # upperback, thorax, lowerneck, upperneck, head, lclavicle, lhumerus, lradius, lwrist, lfemur,
-    # ltibia, lfoot, ltoes). A BVH joint named after an ASF bone sits at the bone's start, so
-    # lfemur is the hip joint and ltoes the ball of the foot; lowerback starts at the root. Not
-    # measured on a file here: the blends assume CMU's lowerback, upperback and thorax bones are of
-    # about equal length (as in CMU's ASF files), which puts upperback at ~0.43 and thorax at ~0.72
-    # of the hip-line-to-neck height.
-    "cmu-asf": {
-        "unit_scale": None,
-        "sides": ("l", "r"),
-        "trunk": {
-            "pelvis": "lowerback",
-            "spine1": {"lowerback": 0.35, "upperback": 0.65},
-            "spine2": {"upperback": 0.55, "thorax": 0.45},
-            "spine3": {"upperback": 0.28, "thorax": 0.72},
-            "neck": "lowerneck",
-            "head": "head",
-        },
-        "limbs": {
-            "hip": "{s}femur",
-            "knee": "{s}tibia",
-            "ankle": "{s}foot",
-            "foot": "{s}toes",
-            "collar": "{s}clavicle",
-            "shoulder": "{s}humerus",
-            "elbow": "{s}radius",
-            "wrist": "{s}wrist",
-        },
-        "description": "CMU ASF bone names (root, lowerback, upperback, thorax, lfemur, lhumerus, ...)",
-    },
-    # The same CMU skeleton as most CMU BVH conversions in the wild name it (Hips, LHipJoint,
-    # LeftUpLeg, LowerBack, Spine, Spine1, Neck, Neck1, Head, LeftShoulder, LeftArm, ...):
-    # LowerBack/Spine/Spine1 are ASF's lowerback/upperback/thorax, Neck/Neck1 lower/upperneck.
-    # Not measured on a file here; same assumptions as "cmu-asf".
-    "cmu-bvh": {
-        "unit_scale": None,
-        "sides": ("Left", "Right"),
-        "trunk": {
-            "pelvis": "LowerBack",
-            "spine1": {"LowerBack": 0.35, "Spine": 0.65},
-            "spine2": {"Spine": 0.55, "Spine1": 0.45},
-            "spine3": {"Spine": 0.28, "Spine1": 0.72},
-            "neck": "Neck",
-            "head": "Head",
-        },
-        "require": ["Neck1"],  # what tells it from Mixamo, which has Spine2 instead
-        "limbs": {
-            "hip": "{s}UpLeg",
-            "knee": "{s}Leg",
-            "ankle": "{s}Foot",
-            "foot": "{s}ToeBase",
-            "collar": "{s}Shoulder",
-            "shoulder": "{s}Arm",
-            "elbow": "{s}ForeArm",
-            "wrist": "{s}Hand",
-        },
-        "description": "CMU BVH conversions (Hips, LowerBack, Spine, Spine1, Neck, Neck1, LeftUpLeg, ...)",
-    },
-    # Mixamo (with or without the "mixamorig:" namespace; detect() finds any prefix). Mixamo's
-    # auto-rigger places joints per character, so no proportions are assumed: the usual one-to-one
-    # correspondence Hips/Spine/Spine1/Spine2 -> pelvis/spine1/spine2/spine3. Unit unknown
-    # (exports come in centimetres or metres).
-    "mixamo": {
-        "unit_scale": None,
-        "sides": ("Left", "Right"),
-        "trunk": {
-            "pelvis": "Hips",
-            "spine1": "Spine",
-            "spine2": "Spine1",
-            "spine3": "Spine2",
-            "neck": "Neck",
-            "head": "Head",
-        },
-        "limbs": {
-            "hip": "{s}UpLeg",
-            "knee": "{s}Leg",
-            "ankle": "{s}Foot",
-            "foot": "{s}ToeBase",
-            "collar": "{s}Shoulder",
-            "shoulder": "{s}Arm",
-            "elbow": "{s}ForeArm",
-            "wrist": "{s}Hand",
-        },
-        "description": "Mixamo (mixamorig:Hips, Spine, Spine1, Spine2, LeftUpLeg, LeftArm, ...)",
-    },
-    # This project's own BVH exports (core.bvh.canonical_clip: the 22 canonical joints, centimetres),
-    # so generated motion can be read back as data.
-    "freemotion": {
-        "unit_scale": 0.01,
-        "sides": ("left", "right"),
-        "trunk": {j: j for j in ("pelvis", "spine1", "spine2", "spine3", "neck", "head")},
-        "limbs": {stem: "{s}_" + stem for stem in _SIDED},
-        "description": "FreeMotion canonical skeleton (pelvis, left_hip, spine1, ..., right_wrist)",
-    },
-}
 
 
 def _normalise_option(option, where: str) -> dict[str, float]:
@@ -443,34 +257,23 @@ class JointMap:
         return mapped * self.metres_per_unit(mapped if self.unit_scale is None else None, height)
 
 
-def _build_preset(key: str, data: dict) -> JointMap:
-    left, right = data["sides"]
-    joints: dict[str, object] = dict(data["trunk"])
-
-    def side(spec, token):
-        if isinstance(spec, str):
-            return spec.format(s=token)
-        if isinstance(spec, list):
-            return [side(o, token) for o in spec]
-        return {s.format(s=token): w for s, w in spec.items()}
-
-    for stem in _SIDED:
-        joints[f"left_{stem}"] = side(data["limbs"][stem], left)
-        joints[f"right_{stem}"] = side(data["limbs"][stem], right)
+def _from_table(rig: rig_table.Rig) -> JointMap:
     return JointMap.from_dict(
         {
-            "name": key,
-            "joints": joints,
-            "unit_scale": data["unit_scale"],
-            "up_axis": data.get("up_axis", "Y"),
-            "description": data["description"],
-            "required": list(data.get("require", ())),
+            "name": rig.name,
+            "joints": rig.joints,
+            "unit_scale": rig.unit_scale,
+            "up_axis": rig.up_axis,
+            "description": rig.description,
+            "required": list(rig.required),
         },
-        where=f"preset {key!r}",
+        where=f"{rig_table.TABLE_PATH.name}: rig {rig.name!r}",
     )
 
 
-PRESETS: dict[str, JointMap] = {key: _build_preset(key, data) for key, data in PRESET_DATA.items()}
+PRESETS: dict[str, JointMap] = {
+    name: _from_table(rig) for name, rig in rig_table.RIGS.items() if rig.joints is not None
+}
 
 
 # -- detection and loading -----------------------------------------------------------------------

@@ -33,3 +33,4 @@ def load(name: str) -> ModuleType:
 scene = load("scene")
 skeleton = load("skeleton")
 layout = load("layout")
+rig_table = load("rig_table")

@@ -197,6 +197,12 @@ def continuous_quaternions(q: np.ndarray) -> np.ndarray:
     return q
 
 
+def _zero_length_tolerance(heads: np.ndarray, mapped: dict[int, int]) -> float:
+    """Distance under which two mapped joints of a rig are one point: a thousandth of its legs."""
+    legs = [np.linalg.norm(heads[mapped[a]] - heads[mapped[h]]) for h, _, a, _ in LEGS]
+    return 1e-3 * float(np.mean(legs))
+
+
 def _check_hierarchy(rest: RestPose, mapped: dict[int, int]) -> None:
     """BoneMapError unless every mapped bone lies below the bone of its nearest mapped joint above
     (or below a constrained bone, which may follow it): the solver composes rotations down the
@@ -238,6 +244,17 @@ def solve_rest(
     def head(j: int) -> np.ndarray:
         return heads_w[mapped[j]]
 
+    reach = _zero_length_tolerance(heads_w, mapped)
+
+    def point(j: int) -> np.ndarray:
+        """Where the rig has joint j, seen from the joint above: its head, or its tail when the
+        head sits on the mapped parent's head (BVH rigs' zero-length joints, such as CMU's
+        LowerBack, Neck and Shoulders), where a direction from the parent would be undefined."""
+        parent = _mapped_parent(j, mapped)
+        if parent >= 0 and np.linalg.norm(head(j) - head(parent)) < reach:
+            return tails_w[mapped[j]]
+        return head(j)
+
     # Scale: the rig's leg length over the motion's, about the first frame's ground point.
     if scale is None:
         rig_leg = np.mean(
@@ -273,7 +290,7 @@ def solve_rest(
         branch = _branch(children)
         if branch is not None:
             primary, left, right = branch
-            rest_frame = rotations.frame_from_vectors(head(primary) - head(j), head(left) - head(right))
+            rest_frame = rotations.frame_from_vectors(point(primary) - head(j), point(left) - point(right))
             canon_frame = rotations.frame_from_vectors(
                 canon_b[primary] - canon_b[j], canon_b[left] - canon_b[right]
             )
@@ -286,7 +303,7 @@ def solve_rest(
             if children:
                 # Chain bone: point at the nearest mapped joint below.
                 child = children[0]
-                rest_dir = head(child) - head(j)
+                rest_dir = point(child) - head(j)
                 canon_dir = canon_b[child] - canon_b[j]
             else:
                 # Leaf: the bone's own axis, against the canonical bone (or leaf direction).

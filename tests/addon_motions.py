@@ -1,6 +1,7 @@
 """Motion and rig fixtures for the retarget/keyframe tests: a synthetic walk built through core's
 forward kinematics (so rotations, positions and offsets agree as the contract says), and a small
-BVH file in Bandai-Namco joint naming with an A-pose rest, for Blender's own BVH importer."""
+BVH file in Bandai-Namco joint naming with an A-pose rest and one with the CMU skeleton, for Blender's own
+BVH importer."""
 
 from __future__ import annotations
 
@@ -138,6 +139,112 @@ def write_bandai_bvh(path: Path, frames: int = 2) -> Path:
     emit(children[None][0], 0)
     lines += ["MOTION", f"Frames: {frames}", "Frame Time: 0.0333333"]
     row = " ".join(f"{v:.4f}" for v in channel_values)
+    lines += [row] * frames
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+# The CMU skeleton (subject 01's ASF) as the common CMU BVH conversions lay it out, in their units
+# (about 5.6 cm): LHipJoint, LowerBack, Neck and both Shoulders are zero-length joints, sitting on
+# their parent's joint, so Blender's importer makes bones whose head is their parent's head.
+CMU_JOINTS = (
+    ("Hips", None, (0.0, 0.0, 0.0)),
+    ("LHipJoint", "Hips", (0.0, 0.0, 0.0)),
+    ("LeftUpLeg", "LHipJoint", (1.65674, -1.80282, 0.62477)),
+    ("LeftLeg", "LeftUpLeg", (2.59720, -7.13576, 0.0)),
+    ("LeftFoot", "LeftLeg", (2.49236, -6.84770, 0.0)),
+    ("LeftToeBase", "LeftFoot", (0.19704, -0.54136, 2.14581)),
+    ("RHipJoint", "Hips", (0.0, 0.0, 0.0)),
+    ("RightUpLeg", "RHipJoint", (-1.61070, -1.80282, 0.62476)),
+    ("RightLeg", "RightUpLeg", (-2.59502, -7.12977, 0.0)),
+    ("RightFoot", "RightLeg", (-2.46780, -6.78024, 0.0)),
+    ("RightToeBase", "RightFoot", (-0.23024, -0.63258, 2.13368)),
+    ("LowerBack", "Hips", (0.0, 0.0, 0.0)),
+    ("Spine", "LowerBack", (0.01961, 2.05450, -0.14112)),
+    ("Spine1", "Spine", (0.01021, 2.06436, -0.05921)),
+    ("Neck", "Spine1", (0.0, 0.0, 0.0)),
+    ("Neck1", "Neck", (0.00713, 1.56711, 0.14968)),
+    ("Head", "Neck1", (0.03429, 1.56041, -0.10006)),
+    ("LeftShoulder", "Spine1", (0.0, 0.0, 0.0)),
+    ("LeftArm", "LeftShoulder", (3.54205, 0.90436, -0.17364)),
+    ("LeftForeArm", "LeftArm", (4.86513, 0.0, 0.0)),
+    ("LeftHand", "LeftForeArm", (3.35554, 0.0, 0.0)),
+    ("RightShoulder", "Spine1", (0.0, 0.0, 0.0)),
+    ("RightArm", "RightShoulder", (-3.49802, 0.75994, -0.32616)),
+    ("RightForeArm", "RightArm", (-5.02649, 0.0, 0.0)),
+    ("RightHand", "RightForeArm", (-3.36431, 0.0, 0.0)),
+)
+CMU_END_SITES = {
+    "LeftToeBase": (0.0, 0.0, 1.11249),
+    "RightToeBase": (0.0, 0.0, 1.11569),
+    "Head": (0.01305, 1.62560, -0.04744),
+    "LeftHand": (0.7, 0.0, 0.0),
+    "RightHand": (-0.7, 0.0, 0.0),
+}
+# The same bones under their ASF names (CMU's own skeleton files), for the "cmu-asf" rig.
+CMU_ASF_NAMES = {
+    "Hips": "root",
+    "LowerBack": "lowerback",
+    "Spine": "upperback",
+    "Spine1": "thorax",
+    "Neck": "lowerneck",
+    "Neck1": "upperneck",
+    "Head": "head",
+    **{
+        f"{side}{bvh}": f"{side[0].lower()}{asf}"
+        for side in ("Left", "Right")
+        for bvh, asf in (
+            ("UpLeg", "femur"),
+            ("Leg", "tibia"),
+            ("Foot", "foot"),
+            ("ToeBase", "toes"),
+            ("Shoulder", "clavicle"),
+            ("Arm", "humerus"),
+            ("ForeArm", "radius"),
+            ("Hand", "wrist"),
+        )
+    },
+    "LHipJoint": "lhipjoint",
+    "RHipJoint": "rhipjoint",
+}
+
+
+def write_cmu_bvh(path: Path, asf_names: bool = False, frames: int = 2) -> Path:
+    """A BVH file with the CMU skeleton (zero-length joints included), rest pose repeated, in the
+    common conversions' naming or, with ``asf_names``, CMU's ASF bone names."""
+    rename = CMU_ASF_NAMES if asf_names else {}
+    children: dict[str | None, list[int]] = {}
+    for i, (_, parent, _) in enumerate(CMU_JOINTS):
+        children.setdefault(parent, []).append(i)
+    lines: list[str] = ["HIERARCHY"]
+    channels = 0
+
+    def emit(i: int, depth: int) -> None:
+        nonlocal channels
+        name, parent, offset = CMU_JOINTS[i]
+        pad = "  " * depth
+        lines.append(f"{pad}{'ROOT' if parent is None else 'JOINT'} {rename.get(name, name)}")
+        lines.append(f"{pad}{{")
+        lines.append(f"{pad}  OFFSET {offset[0]:.5f} {offset[1]:.5f} {offset[2]:.5f}")
+        if parent is None:
+            lines.append(f"{pad}  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation")
+            channels += 6
+        else:
+            lines.append(f"{pad}  CHANNELS 3 Zrotation Yrotation Xrotation")
+            channels += 3
+        for c in children.get(name, []):
+            emit(c, depth + 1)
+        if name in CMU_END_SITES:
+            e = CMU_END_SITES[name]
+            lines.extend(
+                [f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET {e[0]:.5f} {e[1]:.5f} {e[2]:.5f}"]
+            )
+            lines.append(f"{pad}  }}")
+        lines.append(f"{pad}}}")
+
+    emit(children[None][0], 0)
+    lines += ["MOTION", f"Frames: {frames}", "Frame Time: 0.0083333"]
+    row = " ".join(["0.0", "16.5", "0.0"] + ["0.0"] * (channels - 3))
     lines += [row] * frames
     path.write_text("\n".join(lines) + "\n")
     return path

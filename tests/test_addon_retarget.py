@@ -11,7 +11,7 @@ import json
 
 import numpy as np
 import pytest
-from addon_motions import walk, write_bandai_bvh
+from addon_motions import walk, write_bandai_bvh, write_cmu_bvh
 
 bpy = pytest.importorskip("bpy")
 import addon_utils  # noqa: E402  (on sys.path once bpy is imported)
@@ -134,7 +134,7 @@ def test_rigify_metarig_bone_directions_match():
     metarig = bpy.context.object
     motion = walk(60, seed=1)
     bone_map = bone_maps.detect_bone_map(metarig)
-    assert bone_map.name == "rigify_metarig"
+    assert bone_map.name == "rigify-metarig"
     channels = retarget.solve(metarig, motion, bone_map, plant_feet=False)
     keyframes.write_action(metarig, channels, "Meta", 1, 30)
     worst = direction_errors(metarig, motion, bone_map)
@@ -151,7 +151,7 @@ def test_bvh_imported_bandai_rig_bone_directions_match(tmp_path):
     imported = obj.animation_data.action
     assert obj.pose.bones["Hips"].rotation_mode == "ZXY"  # the importer's native Euler order
     bone_map = bone_maps.detect_bone_map(obj)
-    assert bone_map.name == "bandai_namco"
+    assert bone_map.name == "bandai-namco"
     assert "spine2" not in bone_map.bones  # composed through
     motion = walk(60, turn=-0.5, seed=2)
     channels = retarget.solve(obj, motion, bone_map, plant_feet=False)
@@ -167,6 +167,56 @@ def test_bvh_imported_bandai_rig_bone_directions_match(tmp_path):
     ground0 = motion.positions[0, 0] * [1.0, 0.0, 1.0]
     mid = 0.5 * (motion.positions[30, 1] + motion.positions[30, 2])
     np.testing.assert_allclose(hips, model_to_blender((mid - ground0) * channels.scale + ground0), atol=0.01)
+
+
+# Canonical joint pairs whose directions a CMU rig has as two distinct points (its LowerBack, Neck
+# and Shoulders sit on their parents' joints): limbs, the trunk, and across hips and shoulders.
+CMU_DIRECTIONS = (
+    *((f"{s}_{a}", f"{s}_{b}") for s in ("left", "right") for a, b in (("hip", "knee"), ("knee", "ankle"))),
+    *(
+        (f"{s}_{a}", f"{s}_{b}")
+        for s in ("left", "right")
+        for a, b in (("ankle", "foot"), ("shoulder", "elbow"))
+    ),
+    *((f"{s}_elbow", f"{s}_wrist") for s in ("left", "right")),
+    ("pelvis", "head"),
+    ("spine3", "head"),
+    ("right_hip", "left_hip"),
+    ("right_shoulder", "left_shoulder"),
+)
+
+
+@pytest.mark.parametrize("asf_names", [False, True], ids=["bvh-names", "asf-names"])
+def test_cmu_rig_with_zero_length_joints_is_recognised_and_upright(tmp_path, asf_names):
+    """CMU's LowerBack, Neck and Shoulder joints sit on their parents' joints; a bone map on them
+    (the obvious one) once gave an upside-down torso. The keyed rig must stand upright with its bone
+    directions on the generated ones."""
+    addon_utils.enable("io_anim_bvh", default_set=True)
+    path = write_cmu_bvh(tmp_path / "cmu.bvh", asf_names=asf_names)
+    assert bpy.ops.import_anim.bvh(filepath=str(path), global_scale=0.056) == {"FINISHED"}
+    obj = bpy.context.object
+    bone_map = bone_maps.detect_bone_map(obj)
+    assert bone_map.name == ("cmu-asf" if asf_names else "cmu-bvh")
+    assert bone_map.bones["spine1"] == ("lowerback" if asf_names else "LowerBack")
+    motion = walk(45, seed=8)
+    keyframes.write_action(obj, retarget.solve(obj, motion, bone_map, plant_feet=False), "CMU", 1, 30)
+    bones = [bone_map.bones[a] for a, _ in CMU_DIRECTIONS] + [bone_map.bones[b] for _, b in CMU_DIRECTIONS]
+    worst = {}
+    for f in range(0, 45, 11):
+        heads = posed_heads(obj, bones, 1 + f)
+        n = len(CMU_DIRECTIONS)
+        for k, (a, b) in enumerate(CMU_DIRECTIONS):
+            generated = model_to_blender(
+                motion.positions[f, JOINT_INDEX[b]] - motion.positions[f, JOINT_INDEX[a]]
+            )
+            worst[f"{a}-{b}"] = max(worst.get(f"{a}-{b}", 0.0), angle(heads[n + k] - heads[k], generated))
+        head, pelvis = (
+            heads[n + CMU_DIRECTIONS.index(("pelvis", "head"))],
+            heads[CMU_DIRECTIONS.index(("pelvis", "head"))],
+        )
+        assert head[2] - pelvis[2] > 0.3  # the torso is upright (the rig is ~1.5 m tall)
+    # pelvis-head: the rig's hip line against the canonical pelvis, a few cm higher
+    assert max(worst.values()) < 6.0, sorted(worst.items(), key=lambda kv: -kv[1])[:3]
 
 
 def test_foot_planting_lowers_sliding():
@@ -281,11 +331,11 @@ def test_every_preset_maps_the_required_joints_to_distinct_bones():
 
 def test_bone_map_json_round_trip_and_errors(tmp_path):
     path = tmp_path / "my_rig.json"
-    bone_maps.save_bone_map(bone_maps.DAZ_SALSA, path)
+    bone_maps.save_bone_map(bone_maps.preset("daz"), path)
     data = json.loads(path.read_text())
     assert data["left_knee"] == "lShin" and "left_foot" not in data
     loaded = bone_maps.load_bone_map(path)
-    assert loaded.bones == bone_maps.DAZ_SALSA.bones and loaded.name == "my_rig"
+    assert loaded.bones == bone_maps.preset("daz").bones and loaded.name == "my_rig"
 
     path.write_text(json.dumps({"pelvis": "hip", "elbow_left": "x"}))
     with pytest.raises(bone_maps.BoneMapError, match="elbow_left"):
@@ -330,9 +380,9 @@ def test_custom_map_may_skip_joints():
 @pytest.mark.parametrize(
     "pattern, preset",
     [
-        ("bandai-namco/*/data/*.bvh.gz", "bandai_namco"),
-        ("cmu/subjects/*/*.bvh.gz", "cmu_cc_base"),
-        ("cmu-salsa/*/*.bvh.gz", "daz_salsa"),
+        ("bandai-namco/*/data/*.bvh.gz", "bandai-namco"),
+        ("cmu/subjects/*/*.bvh.gz", "cmu-cc-base"),
+        ("cmu-salsa/*/*.bvh.gz", "daz"),
     ],
 )
 def test_rigs_imported_from_the_real_data_are_detected_and_driven(shared_data, tmp_path, pattern, preset):

@@ -296,3 +296,17 @@ def test_cmu_t_pose_frame(shared_data):
         assert abs(frame[J[f"{side}_wrist"], 1] - frame[J[f"{side}_shoulder"], 1]) < 0.1
     span = frame[J["left_wrist"], 0] - frame[J["right_wrist"], 0]
     assert 1.1 < span < 1.8
+
+
+@pytest.mark.parametrize("asf_names, preset", [(False, "cmu-bvh"), (True, "cmu-asf")])
+def test_cmu_skeleton_with_zero_length_joints_is_detected_upright(tmp_path, asf_names, preset):
+    """The file the add-on's CMU retarget test imports into Blender, read as data."""
+    from addon_motions import write_cmu_bvh
+
+    clip = bvh.read(write_cmu_bvh(tmp_path / "cmu.bvh", asf_names=asf_names))
+    jmap = jm.detect(clip)
+    assert jmap.name == preset
+    frame = jmap.model_positions(clip)[0]
+    trunk = [frame[J[j], 1] for j in ("pelvis", "spine1", "spine2", "spine3", "neck", "head")]
+    assert np.all(np.diff(trunk) > 0.02), trunk
+    assert frame[J["left_hip"], 0] > frame[J["right_hip"], 0]  # model space: +X is the body's left
