@@ -13,7 +13,7 @@ from safetensors.numpy import load_file
 from .. import layout, motion
 from ..motion import recanonicalize, rigid  # noqa: F401 - the dataset API re-exports them
 from ..rotations import y_rotation
-from . import captions
+from ..text_mirror import mirror_text
 
 
 @dataclass
@@ -89,7 +89,7 @@ class SingleMotionDataset:
         feats = self.cache.clip(entry, key)[_crop(self.rng, entry["frames"], self.max_frames)]
         text = texts[int(self.rng.integers(len(texts)))]
         if self.mirror and self.rng.random() < 0.5:
-            feats, text = motion.mirror_features(feats), captions.mirror_text(text)
+            feats, text = motion.mirror_features(feats), mirror_text(text)
         (feats,) = recanonicalize(feats)
         return {"motion": feats, "text": text, "interaction": ""}
 
@@ -171,7 +171,7 @@ class PairMotionDataset:
         )
         if self.mirror and self.rng.random() < 0.5:
             a, b = motion.mirror_features(a), motion.mirror_features(b)
-            text_a, text_b, inter = (captions.mirror_text(t) for t in (text_a, text_b, inter))
+            text_a, text_b, inter = (mirror_text(t) for t in (text_a, text_b, inter))
         if self.rng.random() < 0.5:  # which person defines the frame
             a, b = recanonicalize(a, b)
         else:
@@ -183,7 +183,7 @@ class PairMotionDataset:
 
 def _with_mirrored(texts) -> list[str]:
     texts = list(dict.fromkeys(t for t in texts if t))
-    return list(dict.fromkeys([*texts, *(captions.mirror_text(t) for t in texts)]))
+    return list(dict.fromkeys([*texts, *(mirror_text(t) for t in texts)]))
 
 
 def collate(samples: list[dict], normalizer: motion.Normalizer) -> dict:
