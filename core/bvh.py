@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .rotations import axis_components, compose_components, euler_components, matrix_to_euler, parse_order
 from .skeleton import JOINT_NAMES, PARENTS, REST_OFFSETS
 
 POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
@@ -155,12 +156,12 @@ class Clip:
             if axes:
                 cols = np.array([[c for c, _ in rotation_columns[j]] for j in joints])  # [n, 3]
                 angles = np.deg2rad(self.motion.T[cols])  # [n, 3, F]
-                out[:, :, joints] = _euler_components(angles[:, 0], angles[:, 1], angles[:, 2], axes)
+                out[:, :, joints] = euler_components(angles[:, 0], angles[:, 1], angles[:, 2], axes)
             else:
                 for j in joints:
                     m = np.eye(3)[:, :, None].repeat(F, axis=2)
                     for col, axis in rotation_columns[j]:
-                        m = _compose(m, _single_axis_components(np.deg2rad(self.motion[:, col]), axis))
+                        m = compose_components(m, axis_components(np.deg2rad(self.motion[:, col]), axis))
                     out[:, :, j] = m
         return out
 
@@ -196,7 +197,7 @@ class Clip:
             t = trans[:, level]
             for a in range(3):
                 gpos[a, level] = gpos[a, par] + gp[a, 0] * t[0] + gp[a, 1] * t[1] + gp[a, 2] * t[2]
-            grot[:, :, level] = _compose(gp, rot[:, :, level])
+            grot[:, :, level] = compose_components(gp, rot[:, :, level])
         return grot, gpos
 
     def global_transforms(self) -> tuple[np.ndarray, np.ndarray]:
@@ -276,97 +277,6 @@ def _depth_levels(parents: np.ndarray) -> list[np.ndarray]:
     for j, p in enumerate(parents):
         depth[j] = 0 if p < 0 else depth[p] + 1
     return [np.flatnonzero(depth == d) for d in range(int(depth.max(initial=-1)) + 1)]
-
-
-def _compose(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """Matrix product of component-major stacks [3, 3, ...] @ [3, 3, ...]."""
-    out = np.empty(np.broadcast_shapes(A.shape, B.shape))
-    for a in range(3):
-        for c in range(3):
-            out[a, c] = A[a, 0] * B[0, c] + A[a, 1] * B[1, c] + A[a, 2] * B[2, c]
-    return out
-
-
-def _single_axis_components(angle: np.ndarray, axis: int) -> np.ndarray:
-    """Rotation by ``angle`` [...] (radians) about one axis, as components [3, 3, ...]."""
-    c, s = np.cos(angle), np.sin(angle)
-    out = np.zeros((3, 3) + np.shape(angle))
-    i, k = (axis + 1) % 3, (axis + 2) % 3
-    out[axis, axis] = 1.0
-    out[i, i] = c
-    out[k, k] = c
-    out[i, k] = -s
-    out[k, i] = s
-    return out
-
-
-def _euler_components(a: np.ndarray, b: np.ndarray, c: np.ndarray, axes: tuple[int, ...]) -> np.ndarray:
-    """R_axes[0](a) @ R_axes[1](b) @ R_axes[2](c) in closed form, as components [3, 3, ...].
-
-    The XYZ matrix, with the axes relabelled: for an order (i, j, k), R = P M P^T with P sending
-    x, y, z to i, j, k; an odd permutation is a reflection, which negates the angles.
-    """
-    i, j, k = axes
-    sign = 1.0 if (j - i) % 3 == 1 else -1.0
-    ca, sa = np.cos(a), sign * np.sin(a)
-    cb, sb = np.cos(b), sign * np.sin(b)
-    cc, sc = np.cos(c), sign * np.sin(c)
-    m = (
-        (cb * cc, -cb * sc, sb),
-        (ca * sc + sa * sb * cc, ca * cc - sa * sb * sc, -sa * cb),
-        (sa * sc - ca * sb * cc, sa * cc + ca * sb * sc, ca * cb),
-    )
-    out = np.empty((3, 3) + np.shape(a))
-    for r in range(3):
-        for q in range(3):
-            out[axes[r], axes[q]] = m[r][q]
-    return out
-
-
-# -- Euler angles --------------------------------------------------------------------------------
-
-
-def _parse_order(order: str) -> tuple[int, int, int]:
-    axes = tuple(_AXIS.get(ch, -1) for ch in order.lower())
-    if len(axes) != 3 or sorted(axes) != [0, 1, 2]:
-        raise ValueError(f"rotation order must be a permutation of XYZ, not {order!r}")
-    return axes  # type: ignore[return-value]
-
-
-def euler_to_matrix(angles: np.ndarray, order: str = "ZXY", degrees: bool = True) -> np.ndarray:
-    """Matrices [..., 3, 3] from Euler angles [..., 3] applied intrinsically in ``order``.
-
-    ``angles[..., 0]`` is the angle about ``order[0]``: R = R_order[0] @ R_order[1] @ R_order[2].
-    """
-    angles = np.asarray(angles, dtype=np.float64)
-    if degrees:
-        angles = np.deg2rad(angles)
-    out = None
-    for k, axis in enumerate(_parse_order(order)):
-        factor = np.moveaxis(_single_axis_components(angles[..., k], axis), (0, 1), (-2, -1))
-        out = factor if out is None else out @ factor
-    return out
-
-
-def matrix_to_euler(matrices: np.ndarray, order: str = "ZXY", degrees: bool = True) -> np.ndarray:
-    """Euler angles [..., 3] (inverse of :func:`euler_to_matrix`), middle angle in [-90, 90].
-
-    At gimbal lock (middle angle at +-90 degrees) the last angle is set to 0.
-    """
-    R = np.asarray(matrices, dtype=np.float64)
-    i, j, k = _parse_order(order)
-    # s = +1 for cyclic orders (XYZ, YZX, ZXY), -1 for the others.
-    s = 1.0 if (j - i) % 3 == 1 else -1.0
-    sin_b = np.clip(s * R[..., i, k], -1.0, 1.0)
-    b = np.arcsin(sin_b)
-    a = np.arctan2(-s * R[..., j, k], R[..., k, k])
-    c = np.arctan2(-s * R[..., i, j], R[..., i, i])
-    locked = np.abs(sin_b) > 1.0 - 1e-12
-    if np.any(locked):
-        a = np.where(locked, np.arctan2(s * R[..., k, j], R[..., j, j]), a)
-        c = np.where(locked, 0.0, c)
-    out = np.stack([a, b, c], axis=-1)
-    return np.rad2deg(out) if degrees else out
 
 
 # -- reading -------------------------------------------------------------------------------------
@@ -639,7 +549,7 @@ def canonical_clip(
         raise ValueError(f"rotations must be [F, {len(PARENTS)}, 3, 3], got {rotations.shape}")
     if root_translation.shape != (F, 3):
         raise ValueError(f"root_translation must be [{F}, 3], got {root_translation.shape}")
-    _parse_order(order)
+    parse_order(order)
     rot_channels = [f"{ax.upper()}rotation" for ax in order]
     channels = [list(POSITION_CHANNELS) + rot_channels] + [list(rot_channels) for _ in range(J - 1)]
     euler = matrix_to_euler(rotations, order)  # [F, J, 3]

@@ -1,32 +1,42 @@
 """FreeMotion: number-free text-to-motion for any number of characters, keyed onto armatures.
 
 Registration only; one list of classes in dependency order (property groups before the
-properties that point at them, operators before the panels that show them).
+properties that point at them, operators before the panels that show them). The Blender modules
+are imported when Blender registers the add-on, so the package's numpy parts (retargeting, bone
+maps, the rig's rest data) import and test without bpy.
 """
 
 from __future__ import annotations
 
-import bpy
 
-from . import operators, preferences, properties, ui
+def _classes() -> tuple:
+    from . import operators, preferences, properties, ui
 
-classes = (
-    *properties.classes,
-    *preferences.classes,
-    *operators.classes,
-    *ui.classes,
-)
+    return (
+        *properties.classes,
+        *preferences.classes,
+        *operators.classes,
+        *ui.classes,
+    )
 
 
 def register() -> None:
-    for cls in classes:
+    import bpy
+
+    from . import properties
+
+    for cls in _classes():
         bpy.utils.register_class(cls)
     properties.register_properties()
 
 
 def unregister() -> None:
+    import bpy
+
+    from . import operators, preferences, properties
+
     operators.unregister_jobs()
     preferences.unregister_installer()
     properties.unregister_properties()
-    for cls in reversed(classes):
+    for cls in reversed(_classes()):
         bpy.utils.unregister_class(cls)

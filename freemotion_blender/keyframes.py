@@ -20,14 +20,17 @@ from collections.abc import Callable
 import bpy
 import numpy as np
 
-from .retarget import Channels, continuous_quaternions
+from ._core import load
+from .retarget import Channels
+
+rotations = load("rotations")
 
 LINEAR = bpy.types.Keyframe.bl_rna.properties["interpolation"].enum_items["LINEAR"].value
 EULER_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 
 
 # ---------------------------------------------------------------------------------------------
-# Resampling and rotation formats (numpy)
+# Resampling and rotation channels (numpy; the rotation maths are core.rotations)
 
 
 def sample_times(frames: int, model_fps: float, scene_fps: float) -> np.ndarray:
@@ -49,87 +52,14 @@ def resample_linear(values: np.ndarray, times: np.ndarray) -> np.ndarray:
     return values[i0] * (1 - w) + values[i1] * w
 
 
-def resample_quaternions(q: np.ndarray, times: np.ndarray) -> np.ndarray:
-    """[F, 4] quaternions at fractional frame positions (slerp on the continuous track)."""
-    q = continuous_quaternions(q)
-    i0 = np.clip(np.floor(times).astype(np.int64), 0, q.shape[0] - 1)
-    i1 = np.minimum(i0 + 1, q.shape[0] - 1)
-    w = (times - i0)[:, None]
-    a, b = q[i0], q[i1]
-    cos = np.clip((a * b).sum(-1, keepdims=True), -1.0, 1.0)
-    theta = np.arccos(cos)
-    sin = np.sin(theta)
-    small = sin < 1e-6
-    safe = np.where(small, 1.0, sin)
-    wa = np.where(small, 1 - w, np.sin((1 - w) * theta) / safe)
-    wb = np.where(small, w, np.sin(w * theta) / safe)
-    out = wa * a + wb * b
-    return out / np.linalg.norm(out, axis=-1, keepdims=True)
-
-
-def quaternion_to_matrix(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = np.moveaxis(np.asarray(q, dtype=np.float64), -1, 0)
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
-
-
-def quaternion_to_euler(q: np.ndarray, order: str) -> np.ndarray:
-    """[F, 4] quaternions -> [F, 3] Blender Euler angles (x, y, z) for ``order`` (``"XYZ"`` applies
-    X first), continuous along the track: 2 pi wraps and the equivalent (a + pi, pi - b, c + pi)
-    solution are chosen to stay nearest the previous frame."""
-    R = quaternion_to_matrix(q)
-    i, j, k = ("XYZ".index(a) for a in order)
-    sign = 1.0 if (i, j, k) in ((0, 1, 2), (1, 2, 0), (2, 0, 1)) else -1.0
-    # R = R_k(c) R_j(b) R_i(a)
-    b = np.arcsin(np.clip(-sign * R[:, k, i], -1.0, 1.0))
-    a = np.arctan2(sign * R[:, k, j], R[:, k, k])
-    c = np.arctan2(sign * R[:, j, i], R[:, i, i])
-    # Pick, frame by frame, the solution (and 2 pi wraps) nearest the previous frame's angles
-    # (plain floats: this loop is the writer's hot spot on Euler rigs).
-    out = np.empty((len(a), 3))
-    pa = pb = pc = 0.0
-    two_pi = 2 * math.pi
-    for t, (a0, b0, c0) in enumerate(zip(a.tolist(), b.tolist(), c.tolist())):
-        best = None
-        for x, y, z in ((a0, b0, c0), (a0 + math.pi, math.pi - b0, c0 + math.pi)):
-            x += two_pi * round((pa - x) / two_pi)
-            y += two_pi * round((pb - y) / two_pi)
-            z += two_pi * round((pc - z) / two_pi)
-            dist = abs(x - pa) + abs(y - pb) + abs(z - pc)
-            if best is None or dist < best[0]:
-                best = (dist, x, y, z)
-        _, pa, pb, pc = best
-        out[t] = pa, pb, pc
-    # Back from (a about i, b about j, c about k) to Blender's (x, y, z) slots.
-    euler = np.empty_like(out)
-    euler[:, i], euler[:, j], euler[:, k] = out[:, 0], out[:, 1], out[:, 2]
-    return euler
-
-
-def quaternion_to_axis_angle(q: np.ndarray) -> np.ndarray:
-    """[F, 4] -> [F, 4] Blender axis-angle (angle, x, y, z), angle in [0, 2 pi)."""
-    q = continuous_quaternions(q)
-    w = np.clip(q[:, 0], -1.0, 1.0)
-    angle = 2 * np.arccos(w)
-    s = np.sqrt(np.maximum(1 - w * w, 0.0))
-    axis = np.where(s[:, None] > 1e-8, q[:, 1:] / np.maximum(s, 1e-12)[:, None], [0.0, 1.0, 0.0])
-    return np.concatenate([angle[:, None], axis], -1)
-
-
 def rotation_channel(q: np.ndarray, rotation_mode: str) -> tuple[str, np.ndarray]:
     """(pose-bone property, [F, n] values) for a quaternion track in a bone's rotation mode."""
     if rotation_mode == "QUATERNION":
-        return "rotation_quaternion", continuous_quaternions(q)
+        return "rotation_quaternion", rotations.continuous_quaternions(q)
     if rotation_mode == "AXIS_ANGLE":
-        return "rotation_axis_angle", quaternion_to_axis_angle(q)
+        return "rotation_axis_angle", rotations.quaternion_to_axis_angle(q)
     if rotation_mode in EULER_ORDERS:
-        return "rotation_euler", quaternion_to_euler(q, rotation_mode)
+        return "rotation_euler", rotations.quaternion_to_euler(q, rotation_mode)
     raise ValueError(f"unknown rotation mode {rotation_mode!r}")
 
 
@@ -222,7 +152,7 @@ def write_action(
         total = len(channels.rotations) + 1
         for done, (bone, track) in enumerate(channels.rotations.items(), 1):
             prop, values = rotation_channel(
-                resample_quaternions(track, times), pose_bones[bone].rotation_mode
+                rotations.resample_quaternions(track, times), pose_bones[bone].rotation_mode
             )
             for index in range(values.shape[1]):
                 writer.curve(_path(bone, prop), index, bone, frames, values[:, index])

@@ -34,7 +34,7 @@ import numpy as np
 
 from . import bone_maps
 from ._core import load, skeleton
-from .rig import LEAF_DIRECTIONS, TAIL_JOINT
+from .rig_rest import LEAF_DIRECTIONS, TAIL_JOINT
 
 rotations = load("rotations")
 planting = load("planting")
@@ -127,16 +127,6 @@ def solve(
 # The solve on arrays
 
 
-def _polar_rotation(m: np.ndarray) -> tuple[np.ndarray, float]:
-    """Rotation part and mean scale of a 3x3 matrix (polar decomposition)."""
-    u, s, vt = np.linalg.svd(m)
-    r = u @ vt
-    if np.linalg.det(r) < 0:
-        u[:, -1] *= -1
-        r = u @ vt
-    return r, float(np.mean(s))
-
-
 def _next_mapped(j: int, mapped: dict[int, int]) -> list[int]:
     """The nearest mapped joints below j on every branch of the canonical tree."""
     out = []
@@ -166,35 +156,6 @@ def _branch(children: list[int]) -> tuple[int, int, int] | None:
     if centre and left and right:
         return centre[0], left[0], right[0]
     return None
-
-
-def _matrix_to_quaternion(m: np.ndarray) -> np.ndarray:
-    """Rotation matrices [..., 3, 3] -> unit quaternions [..., 4] (w, x, y, z), w >= 0."""
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = np.moveaxis(
-        np.asarray(m, dtype=np.float64), (-2, -1), (0, 1)
-    )
-    # Row k is 4 q_k (w, x, y, z); the row with the largest diagonal entry is best conditioned.
-    rows = np.array(
-        [
-            [1 + m00 + m11 + m22, m21 - m12, m02 - m20, m10 - m01],
-            [m21 - m12, 1 + m00 - m11 - m22, m01 + m10, m02 + m20],
-            [m02 - m20, m01 + m10, 1 - m00 + m11 - m22, m12 + m21],
-            [m10 - m01, m02 + m20, m12 + m21, 1 - m00 - m11 + m22],
-        ]
-    )
-    best = np.argmax(np.stack([rows[k, k] for k in range(4)]), axis=0)
-    q = np.moveaxis(np.take_along_axis(rows, best[None, None], axis=0)[0], 0, -1)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    return q * np.where(q[..., :1] < 0, -1.0, 1.0)
-
-
-def continuous_quaternions(q: np.ndarray) -> np.ndarray:
-    """Flip signs along the first axis so that consecutive quaternions are in the same hemisphere."""
-    q = np.array(q, dtype=np.float64, copy=True)
-    if q.shape[0] > 1:
-        flips = np.where((q[1:] * q[:-1]).sum(-1) < 0, -1.0, 1.0)
-        q[1:] *= np.cumprod(flips, axis=0)[..., None]
-    return q
 
 
 def _zero_length_tolerance(heads: np.ndarray, mapped: dict[int, int]) -> float:
@@ -237,7 +198,7 @@ def solve_rest(
     mapped = {J[j]: rest.index(b) for j, b in bone_map.bones.items()}
     _check_hierarchy(rest, mapped)
 
-    world_rot, _ = _polar_rotation(rest.world[:3, :3])
+    world_rot, _ = rotations.polar_rotation(rest.world[:3, :3])
     heads_w = rest.heads @ rest.world[:3, :3].T + rest.world[:3, 3]
     tails_w = rest.tails @ rest.world[:3, :3].T + rest.world[:3, 3]
 
@@ -329,7 +290,7 @@ def solve_rest(
         Dp_arm = world_rot.T @ D[parent] @ world_rot if parent >= 0 else eye
         B = rest.matrices[b]
         local = B.T @ np.swapaxes(Dp_arm, -1, -2) @ D_arm @ B
-        out[rest.names[b]] = continuous_quaternions(_matrix_to_quaternion(local))
+        out[rest.names[b]] = rotations.continuous_quaternions(rotations.matrix_to_quaternion(local))
 
     # Root location: the mid-hips target plus the rig's rest offset mid-hips -> root head.
     pelvis, lhip, rhip = J["pelvis"], J["left_hip"], J["right_hip"]

@@ -1,4 +1,5 @@
-"""The keyframe writer: new actions with fake-user safety, time resampling, rotation modes."""
+"""The keyframe writer: new actions with fake-user safety, time resampling, rotation modes (its Euler
+conversion against Blender's own mathutils; the rest of the rotation maths: test_rotations)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from addon_motions import walk
 bpy = pytest.importorskip("bpy")
 import mathutils  # noqa: E402
 
+from core import rotations  # noqa: E402
 from core.skeleton import JOINT_NAMES, model_to_blender  # noqa: E402
 from freemotion_blender import bone_maps, keyframes, retarget, rig  # noqa: E402
 
@@ -77,32 +79,16 @@ def test_resampled_by_time_to_the_scene_rate(scene_fps):
     np.testing.assert_allclose(heads, model_to_blender(motion.positions[30]), atol=0.01)
 
 
-def test_between_motion_frames_rotations_are_slerped():
-    q = np.array([[1.0, 0.0, 0.0, 0.0], [np.cos(0.5), np.sin(0.5), 0.0, 0.0]])
-    mid = keyframes.resample_quaternions(q, np.array([0.5]))[0]
-    np.testing.assert_allclose(mid, [np.cos(0.25), np.sin(0.25), 0.0, 0.0], atol=1e-9)
-    flipped = keyframes.resample_quaternions(np.stack([q[0], -q[1]]), np.array([0.5]))[0]
-    np.testing.assert_allclose(np.abs(flipped), np.abs(mid), atol=1e-9)  # the short way round
-
-
 @pytest.mark.parametrize("order", keyframes.EULER_ORDERS)
 def test_euler_conversion_matches_mathutils(order):
     rng = np.random.default_rng(7)
     q = rng.standard_normal((50, 4))
     q /= np.linalg.norm(q, axis=-1, keepdims=True)
-    euler = keyframes.quaternion_to_euler(q, order)
+    euler = rotations.quaternion_to_euler(q, order)
     for k in range(len(q)):
         got = mathutils.Euler(euler[k].tolist(), order).to_matrix()
         want = mathutils.Quaternion(q[k].tolist()).to_matrix()
         np.testing.assert_allclose(np.array(got), np.array(want), atol=1e-6)  # mathutils is float32
-
-
-def test_euler_track_stays_continuous():
-    angles = np.linspace(0.0, 4 * np.pi, 200)  # two full turns about Z
-    q = np.stack([np.cos(angles / 2), 0 * angles, 0 * angles, np.sin(angles / 2)], -1)
-    euler = keyframes.quaternion_to_euler(q, "XYZ")
-    assert np.abs(np.diff(euler, axis=0)).max() < 0.1
-    np.testing.assert_allclose(euler[:, 2], angles, atol=1e-6)
 
 
 def test_bones_in_euler_and_axis_angle_modes_are_keyed_in_their_mode():

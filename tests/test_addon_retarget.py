@@ -17,7 +17,7 @@ bpy = pytest.importorskip("bpy")
 import addon_utils  # noqa: E402  (on sys.path once bpy is imported)
 
 from core.skeleton import JOINT_INDEX, JOINT_NAMES, PARENTS, model_to_blender  # noqa: E402
-from freemotion_blender import bone_maps, keyframes, retarget, rig  # noqa: E402
+from freemotion_blender import bone_maps, keyframes, retarget, rig, rig_rest  # noqa: E402
 
 pytestmark = [pytest.mark.bpy, pytest.mark.usefixtures("empty_scene")]
 
@@ -83,7 +83,7 @@ def test_own_rig_rest_pose_is_canonical_and_rolls_are_simple():
     obj = rig.create_rig("Rest", motion.offsets)
     assert sorted(b.name for b in obj.data.bones) == sorted(JOINT_NAMES)
     assert all(obj.data.bones[n].parent.name == JOINT_NAMES[p] for n, p in zip(JOINT_NAMES[1:], PARENTS[1:]))
-    heads, _, _ = rig.rest_bones(motion.offsets)
+    heads, _, _ = rig_rest.rest_bones(motion.offsets)
     got = np.array([obj.data.bones[n].head_local for n in JOINT_NAMES])
     np.testing.assert_allclose(got, heads, atol=1e-5)
     assert got[:, 2].min() == pytest.approx(0.0, abs=1e-5)  # standing on the floor

@@ -8,7 +8,7 @@ import warnings
 import numpy as np
 import pytest
 
-from core import bvh
+from core import bvh, rotations
 from core.skeleton import JOINT_NAMES, PARENTS, REST_OFFSETS, model_to_blender
 
 # A small rig exercising what real files do: 6 channels with positions on the root, a 3-channel
@@ -78,7 +78,9 @@ def _assert_same_clip(a: bvh.Clip, b: bvh.Clip, atol=1e-5):
 
 
 def _rot(axis: str, deg: float) -> np.ndarray:
-    return bvh.euler_to_matrix(np.array([deg, 0.0, 0.0]), axis + {"X": "YZ", "Y": "ZX", "Z": "XY"}[axis])
+    return rotations.euler_to_matrix(
+        np.array([deg, 0.0, 0.0]), axis + {"X": "YZ", "Y": "ZX", "Z": "XY"}[axis]
+    )
 
 
 @pytest.mark.parametrize("crlf", [False, True])
@@ -231,18 +233,6 @@ def test_round_trip_keeps_precision(tmp_path):
     again = bvh.read(bvh.write(tmp_path / "h2.bvh", clip))
     assert np.abs(again.motion - clip.motion).max() <= 5e-7
     np.testing.assert_allclose(again.global_positions(), clip.global_positions(), atol=1e-4)
-
-
-@pytest.mark.parametrize("order", ["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"])
-def test_euler_round_trip(order):
-    rng = np.random.default_rng(1)
-    angles = rng.uniform([-180, -89, -180], [180, 89, 180], (500, 3))
-    R = bvh.euler_to_matrix(angles, order)
-    np.testing.assert_allclose(bvh.matrix_to_euler(R, order), angles, atol=1e-8)
-    # Gimbal lock: the angles are not unique but the rotation must come back.
-    locked = np.array([[30.0, 90.0, 20.0], [-70.0, -90.0, 45.0]])
-    R = bvh.euler_to_matrix(locked, order)
-    np.testing.assert_allclose(bvh.euler_to_matrix(bvh.matrix_to_euler(R, order), order), R, atol=1e-9)
 
 
 def _random_rotations(rng, shape):

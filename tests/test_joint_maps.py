@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from core import bvh
+from core import bvh, rotations
 from core import joint_maps as jm
 from core.skeleton import FOOT_JOINTS, JOINT_INDEX, JOINT_NAMES, rest_positions
 
@@ -178,7 +178,7 @@ def test_measure_height_does_not_depend_on_pose_or_orientation():
     h = jm.measure_height(rest)
     assert 1.5 < h < 1.8
     # The same body lying on its back, or scaled, measures the same (or scaled).
-    lying = rest @ bvh.euler_to_matrix(np.array([90.0, 0.0, 0.0]), "XYZ").T
+    lying = rest @ rotations.euler_to_matrix(np.array([90.0, 0.0, 0.0]), "XYZ").T
     assert jm.measure_height(lying) == pytest.approx(h)
     assert jm.measure_height(rest[None].repeat(4, 0) * 100) == pytest.approx(100 * h)
     # Standing upright, the direct measure agrees with the bone-chain one.
