@@ -3,7 +3,9 @@
 The zip is one package, as Blender extensions must be: the files of ``freemotion_blender/`` at its
 root, ``core/`` copied in beside them (so it imports as ``<extension>.core``; see
 ``freemotion_blender/_core.py``), the embedded checkpoint under ``core/weights/``, and
-``addon_manifest.toml`` written as ``blender_manifest.toml``. Tests and caches stay out.
+``addon_manifest.toml`` written as ``blender_manifest.toml``. Only what the add-on runs goes in:
+tests, caches, the command-line tools (``core/tools``), evaluation (``core/eval``), the dataset
+builders (``core/data``) and the modules only they use stay out.
 
 The build is deterministic: entries sorted, fixed timestamps and permissions, fixed compression,
 so the same tree always gives the same bytes.
@@ -27,8 +29,21 @@ MANIFEST_NAME = "blender_manifest.toml"
 
 EXCLUDED_DIRS = {"__pycache__", "tests", ".pytest_cache", ".ruff_cache", ".mypy_cache", "cache"}
 EXCLUDED_SUFFIXES = {".pyc", ".pyo", ".orig", ".rej", ".swp"}
-# The evaluator's weights serve `python -m core.evaluate`, never the add-on.
+# The evaluator's weights serve `python -m core.tools.evaluate`, never the add-on.
 EXCLUDED_NAMES = {MANIFEST_NAME, "evaluator.safetensors", "evaluator.json", "EVALUATOR_CARD.md"}
+# Parts of core the add-on never imports (tests/test_addon_install.py checks that the zip's imports
+# all resolve inside it).
+EXCLUDED_CORE = {
+    "tools",
+    "eval",
+    "data",
+    "training_state.py",
+    "strict_config.py",
+    "gestures.py",
+    "integrity.py",
+    "joint_maps.py",
+    "provenance.py",
+}
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
@@ -61,7 +76,9 @@ def entries() -> dict[str, Path | bytes]:
     for path in _files(ADDON):
         out[path.relative_to(ADDON).as_posix()] = path
     for path in _files(CORE):
-        out["core/" + path.relative_to(CORE).as_posix()] = path
+        rel = path.relative_to(CORE)
+        if rel.parts[0] not in EXCLUDED_CORE:
+            out["core/" + rel.as_posix()] = path
     out[MANIFEST_NAME] = MANIFEST.read_bytes()
     return out
 

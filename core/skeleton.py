@@ -4,7 +4,7 @@ Model space: Y up, metres, 30 frames per second, a person in rest pose faces +Z 
 side at +X. Blender space is Z up; the map is Blender (x, y, z) = model (x, -z, y).
 
 The rest pose is a T-pose. Bone lengths are the medians measured on the mapped Bandai-Namco
-skeleton (``python -m core.data measure-skeleton`` prints them); directions are the ideal
+skeleton (``python -m core.tools.data measure-skeleton`` prints them); directions are the ideal
 T-pose except the branch bones (hips, collars, toes), whose directions are measured too.
 """
 
@@ -68,7 +68,7 @@ PELVIS = 0
 CHILDREN = tuple(tuple(c for c, p in enumerate(PARENTS) if p == j) for j in range(NUM_JOINTS))
 
 # Rest offsets (child position minus parent position) in metres, model space, T-pose.
-# Measured on Bandai-Namco datasets 1+2 (``python -m core.data measure-skeleton``, 213 clips).
+# Measured on Bandai-Namco datasets 1+2 (``python -m core.tools.data measure-skeleton``, 213 clips).
 REST_OFFSETS = np.array(
     [
         [0.0000, 0.0000, 0.0000],  # pelvis

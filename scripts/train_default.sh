@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The default checkpoint's recipe, on the dataset cache (python -m core.data build):
+# The default checkpoint's recipe, on the dataset cache (python -m core.tools.data build):
 #   stage 1 trains the generation module (two frames a token, rare actions drawn more often),
 #   then once more from its own checkpoint with a lower learning rate (a warm restart);
 #   stages 2 (interaction module) and 3 (control branch) both start from stage 1 with its
@@ -16,18 +16,18 @@ T=${THREADS:-1}
 mkdir -p runs
 INIT1=()
 [ -n "${STAGE1_INIT:-}" ] && INIT1=(--init "$STAGE1_INIT")
-taskset -c 1 $PY -m core.train --stage 1 --out runs/stage1 "${INIT1[@]}" --frames-per-token 2 \
+taskset -c 1 $PY -m core.tools.train --stage 1 --out runs/stage1 "${INIT1[@]}" --frames-per-token 2 \
     --steps ${STAGE1_STEPS:-8500} --minutes ${STAGE1_MINUTES:-92} --batch-size 32 --lr 2e-4 --warmup 500 \
     --balance 0.5 --save-minutes 4 --threads $T --resume >> runs/stage1.out 2>&1
 # A warm restart: the same generation module on, fresh optimiser, a second and lower cosine.
-taskset -c 1 $PY -m core.train --stage 1 --out runs/stage1b --init runs/stage1/last.safetensors \
+taskset -c 1 $PY -m core.tools.train --stage 1 --out runs/stage1b --init runs/stage1/last.safetensors \
     --steps ${STAGE1B_STEPS:-6000} --minutes ${STAGE1B_MINUTES:-90} --batch-size 32 --lr 1e-4 --warmup 200 \
     --balance 0.5 --save-minutes 4 --threads $T --resume >> runs/stage1b.out 2>&1
-taskset -c 0 $PY -m core.train --stage 2 --out runs/stage2 --init runs/stage1b/last.safetensors \
+taskset -c 0 $PY -m core.tools.train --stage 2 --out runs/stage2 --init runs/stage1b/last.safetensors \
     --steps ${STAGE2_STEPS:-2600} --minutes ${STAGE2_MINUTES:-33} --batch-size 16 --max-frames 200 --lr 1e-4 \
     --warmup 100 --threads $T --resume >> runs/stage2.out 2>&1 &
-taskset -c 1 $PY -m core.train --stage 3 --out runs/stage3 --init runs/stage1b/last.safetensors \
+taskset -c 1 $PY -m core.tools.train --stage 3 --out runs/stage3 --init runs/stage1b/last.safetensors \
     --steps ${STAGE3_STEPS:-2300} --minutes ${STAGE3_MINUTES:-30} --batch-size 16 --lr 2e-4 --warmup 100 \
     --balance 0.5 --threads $T --resume >> runs/stage3.out 2>&1 &
 wait
-$PY -m core.export runs/stage2/last.safetensors --control-from runs/stage3/last.safetensors
+$PY -m core.tools.export runs/stage2/last.safetensors --control-from runs/stage3/last.safetensors

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import importlib.metadata
+import re
 import subprocess
 import sys
 import tomllib
@@ -13,6 +15,7 @@ from pathlib import Path
 import pytest
 from addon_harness import REPO, SITE_PACKAGES, build_zip, no_torch_python, run_bpy
 
+LOAD = re.compile(r'\bload\("([\w.]+)"\)')
 BL_EXT = SITE_PACKAGES / "bpy" / "4.5" / "scripts" / "addons_core" / "bl_pkg" / "cli" / "blender_ext.py"
 VALID_TAGS = (
     SITE_PACKAGES / "bpy" / "4.5" / "scripts" / "modules" / "_bpy_internal" / "extensions" / "tags.py"
@@ -50,6 +53,38 @@ def test_zip_holds_one_package_with_core_inside(extension_zip):
     assert not any("__pycache__" in n or n.endswith(".pyc") or "/tests/" in n for n in names)
     assert not any(n.startswith(("freemotion_blender/", "core/core/")) for n in names)
     assert "addon_manifest.toml" not in names
+
+
+def _unresolved(sources: dict[str, str]) -> list[str]:
+    """The imports of the zip's modules that name no module of the zip: relative imports, and the
+    add-on's ``load("...")`` of core modules."""
+    modules = {n.removesuffix(".py").removesuffix("/__init__").replace("/", ".") for n in sources}
+    missing = []
+    for name, text in sources.items():
+        base = name.split("/")[:-1]
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.ImportFrom) and node.level:
+                parts = base[: len(base) - node.level + 1] + ([node.module] if node.module else [])
+                target = ".".join(parts)
+                names = (".".join([*parts, a.name]) for a in node.names)
+                if target not in modules and not all(n in modules for n in names):
+                    missing.append(f"{name}: from {'.' * node.level}{node.module or ''}")
+        missing += [f"{name}: load({m!r})" for m in LOAD.findall(text) if f"core.{m}" not in modules]
+    return missing
+
+
+def test_zip_ships_only_what_the_addon_runs(extension_zip):
+    """No command-line tools, evaluation or dataset builders; and every import of the zip's own
+    modules resolves inside it."""
+    with zipfile.ZipFile(extension_zip) as zf:
+        sources = {n: zf.read(n).decode() for n in zf.namelist() if n.endswith(".py")}
+    assert not any(n.startswith(("core/tools/", "core/eval/", "core/data/")) for n in sources)
+    assert not {"core/training_state.py", "core/gestures.py", "core/integrity.py"} & set(sources)
+    assert _unresolved(sources) == []
+    # ... and a module left out would be found.
+    less = {n: t for n, t in sources.items() if n != "core/text_mirror.py"}
+    assert _unresolved(less) == ["core/generate.py: from .text_mirror"]
+    assert _unresolved({**sources, "x.py": 'load("eval.metrics")'}) == ["x.py: load('eval.metrics')"]
 
 
 def test_build_is_deterministic(extension_zip, tmp_path):

@@ -8,6 +8,7 @@ import re
 import pytest
 
 from core.data import captions as cap
+from core.text_mirror import mirror_text
 
 BANDAI = ("dataset-1", "dataset-2")
 
@@ -70,7 +71,7 @@ def test_sides_follow_the_labels():
 def test_mirrored_captions_are_the_other_sides_captions(side_content, style):
     left = cap.bandai_captions(side_content.format("left"), style)
     right = cap.bandai_captions(side_content.format("right"), style)
-    assert [cap.mirror_text(t) for t in left] == right
+    assert [mirror_text(t) for t in left] == right
 
 
 def test_gendered_subjects_never_contradict_the_style():
@@ -97,28 +98,13 @@ def test_real_labels_are_zero_based_and_all_have_words(shared_data):
         d = root / dataset
         assert set(_label_words(d, "content_label.txt")) <= set(cap.CONTENTS)
         assert set(_label_words(d, "style_label.txt")) <= set(cap.STYLES)
+        contents, styles = _label_words(d, "content_label.txt"), _label_words(d, "style_label.txt")
         for bvh in sorted((d / "data").glob("*.bvh.gz")):
-            content, style = cap.bandai_labels(bvh)  # raises if json and name disagree
+            label = json.loads(bvh.with_name(bvh.name.replace(".bvh.gz", ".json")).read_text())
+            content, style = contents[label["content"]], styles[label["style"]]
             assert bvh.name.startswith(f"{dataset}_{content}_{style}_")
             n += 1
     assert n > 2900
-
-
-def test_bandai_labels_rejects_a_json_that_disagrees(tmp_path):
-    d = tmp_path / "dataset-9"
-    (d / "cfg").mkdir(parents=True)
-    (d / "data").mkdir()
-    (d / "cfg" / "content_label.txt").write_text("dataset-9_walk\ndataset-9_run\n")
-    (d / "cfg" / "style_label.txt").write_text("dataset-9_normal\ndataset-9_happy")
-    good, bad = d / "data" / "dataset-9_run_happy_001.bvh.gz", d / "data" / "dataset-9_walk_happy_001.bvh.gz"
-    for clip in (good, bad):
-        clip.write_bytes(b"")
-        clip.with_name(clip.name.replace(".bvh.gz", ".json")).write_text(
-            json.dumps({"content": 1, "style": 1})
-        )
-    assert cap.bandai_labels(good) == ("run", "happy")
-    with pytest.raises(ValueError, match="json says run/happy"):
-        cap.bandai_labels(bad)
 
 
 # ---------------------------------------------------------------- CMU
@@ -182,7 +168,8 @@ def test_every_real_cmu_clip_gets_captions(shared_data):
     clips = sorted((shared_data / "cmu" / "subjects").glob("*/*.bvh.gz"))
     assert clips
     for bvh in clips:
-        texts = cap.clip_captions(bvh, table)
+        subject, trial = (int(x) for x in re.match(r"(\d+)_(\d+)", bvh.name).groups())
+        texts = cap.cmu_captions(subject, trial, table)
         assert len(texts) >= 2 and texts[0].startswith("a person "), (bvh.name, texts)
 
 
@@ -253,14 +240,14 @@ def test_plural_verb_phrase():
 def test_mirror_text(text, mirrored):
     if mirrored is None:
         mirrored = "waves the right-hand; righthand, Righthanded, rightward, leftmost"
-    assert cap.mirror_text(text) == mirrored
+    assert mirror_text(text) == mirrored
 
 
 def test_mirror_never_makes_countercounterclockwise():
     for t in ("counterclockwise", "clockwise", "anticlockwise", "turns counterclockwise then clockwise"):
-        once, twice = cap.mirror_text(t), cap.mirror_text(cap.mirror_text(t))
+        once, twice = mirror_text(t), mirror_text(mirror_text(t))
         assert "countercounter" not in once and "countercounter" not in twice
-    assert cap.mirror_text(cap.mirror_text("turns counterclockwise then clockwise")) == (
+    assert mirror_text(mirror_text("turns counterclockwise then clockwise")) == (
         "turns counterclockwise then clockwise"
     )
 
@@ -268,21 +255,4 @@ def test_mirror_never_makes_countercounterclockwise():
 def test_mirror_is_an_involution_on_our_captions():
     for content in cap.CONTENTS:
         for t in cap.bandai_captions(content, "happy"):
-            assert cap.mirror_text(cap.mirror_text(t)) == t
-
-
-# ---------------------------------------------------------------- any clip by its file
-
-
-def test_clip_captions_by_file(shared_data):
-    bvh = shared_data / "bandai-namco" / "dataset-2" / "data" / "dataset-2_wave-left-hand_elderly_001.bvh.gz"
-    assert cap.clip_captions(bvh) == cap.bandai_captions("wave-left-hand", "elderly")
-    assert cap.caption_for(bvh) == "an elderly person waves with the left hand"
-    assert cap.caption_for(bvh, 1) == cap.bandai_captions("wave-left-hand", "elderly")[1]
-    salsa = shared_data / "cmu-salsa" / "61" / "61_01_scaled.bvh.gz"
-    assert cap.clip_captions(salsa) == cap.salsa_person_captions("follow")
-    table = cap.load_cmu_descriptions(shared_data / "cmu" / "cmu-descriptions.csv")
-    assert cap.caption_for(shared_data / "cmu" / "subjects" / "007" / "007_04.bvh.gz", 0, table) == (
-        "a person walks slowly"
-    )
-    assert cap.caption_for("somewhere/my_take.bvh") == ""
+            assert mirror_text(mirror_text(t)) == t

@@ -1,4 +1,4 @@
-"""The control evaluation (core.control_eval): its numbers on constructed arrays, its generation on a
+"""The control evaluation (core.eval.control): its numbers on constructed arrays, its generation on a
 tiny random model and a tiny synthetic cache, and (slow) one smoke pass on the real cache."""
 
 from __future__ import annotations
@@ -10,16 +10,21 @@ import numpy as np
 import pytest
 import torch
 
-from core import control_eval as ce
-from core import generate, metrics, motion
+from core import generate, motion
 from core.data.dataset import Cache
-from core.evaluator import Evaluator, EvaluatorConfig, Evaluators
+from core.eval import control as ce
+from core.eval import metrics
+from core.eval.network import Evaluator, EvaluatorConfig, Evaluators
+from core.eval.results import Stat, to_json
+from core.eval.runner import Runner, markdown_table, sha256
+from core.eval.samples import held_out_clips, held_out_pair, pelvis_path
 from core.model.checkpoint import save_checkpoint
 from core.model.config import ModelConfig
 from core.model.control import ControlSignal, explicit_guidance
 from core.model.freemotion import FreeMotion
 from core.skeleton import rest_pelvis_height, rest_positions
 from core.text import MODEL_ID
+from core.tools import control_eval
 
 REPO = Path(__file__).resolve().parents[1]
 CACHE = REPO / "cache" / "dataset"
@@ -57,7 +62,7 @@ def test_a_known_offset_gives_that_error():
     out = ce.control_metrics(gen, [path_a, path_b], masked)
     assert out["pelvis_cm"] == pytest.approx((5 + (14 * 5 + 5 * 30) / 19) / 2)
     assert out["frame_fail@0.5"] == out["sequence_fail@0.5"] == 0.0
-    # The same numbers as core.metrics on one sequence.
+    # The same numbers as core.eval.metrics on one sequence.
     ref = metrics.pelvis_path_error(gen[1][None], path_b[None])
     assert ce.control_metrics(gen[1:], [path_b], full[1:])["pelvis_cm"] == pytest.approx(100 * ref.mean_error)
 
@@ -77,7 +82,7 @@ def test_waypoints_and_masked_paths():
 def test_pelvis_path_reads_the_features():
     walk = _walk(40, 0.5, 0.02)
     feats = motion.features_from_positions(walk)
-    assert np.allclose(ce.pelvis_path(feats), walk[:-1, 0][:, [0, 2]], atol=1e-6)
+    assert np.allclose(pelvis_path(feats), walk[:-1, 0][:, [0, 2]], atol=1e-6)
 
 
 def test_realism_metrics_of_constructed_embeddings():
@@ -94,25 +99,23 @@ def test_realism_metrics_of_constructed_embeddings():
 
 
 def _agg(pelvis_cm: float, delta: float) -> dict:
-    return {
-        "pelvis_cm": {"mean": pelvis_cm, "ci": 0.1, "n": 2},
-        "skating_delta": {"mean": delta, "ci": 0.0, "n": 2},
-    }
+    return {"pelvis_cm": Stat(pelvis_cm, 0.1, 2), "skating_delta": Stat(delta, 0.0, 2)}
 
 
 def test_goal():
-    assert ce.goal({"both": _agg(2.9, 0.01)}, "both")["met"]
+    assert ce.goal({"both": _agg(2.9, 0.01)}, "both").met
     g = ce.goal({"both": _agg(3.1, 0.01)}, "both")
-    assert not g["met"] and not g["pelvis_ok"] and g["skating_ok"]
+    assert not g.met and not g.pelvis_ok and g.skating_ok
     g = ce.goal({"both": _agg(1.0, 0.03)}, "both")
-    assert not g["met"] and g["pelvis_ok"] and not g["skating_ok"]
-    assert not ce.goal({}, "both")["met"]
+    assert not g.met and g.pelvis_ok and not g.skating_ok
+    assert not ce.goal({}, "both").met
+    assert to_json(ce.goal({}, "both")) == {"setting": "both", "met": False, "why": "not evaluated"}
     assert "**met**" in ce._goal_line(ce.goal({"both": _agg(2.0, -0.1)}, "both"), "x")
 
 
 def test_table_cells():
-    rows = {"none": {"pelvis_cm": {"mean": 12.345, "ci": 0.5, "n": 2}}, "real": {}}
-    lines = ce.table(rows, [("pelvis_cm", "Err", 2), ("fid", "FID", 1)]).splitlines()
+    rows = {"none": {"pelvis_cm": Stat(12.345, 0.5, 2)}, "real": {}}
+    lines = markdown_table(rows, [("pelvis_cm", "Err", 2), ("fid", "FID", 1)], "Setting").splitlines()
     assert lines[0] == "| Setting | Err | FID |"
     assert lines[2] == "| none | 12.35 ± 0.50 | – |"
     assert lines[3] == "| real | – | – |"
@@ -210,45 +213,46 @@ def _evaluators() -> Evaluators:
 
 def test_test_clips_and_pairs():
     cache = _tiny_cache()
-    clips, skipped = ce.test_clips(cache, "test", None, seed=0)
+    clips, skipped = held_out_clips(cache, "test", None, seed=0)
     assert skipped == 1 and sorted(c.key for c in clips) == ["c0", "c1", "c3"]  # 20 frames too short
     for c in clips:
         assert np.allclose(c.path[0], 0.0, atol=1e-6)  # the crop's canonical frame
-        assert np.allclose(c.path, ce.pelvis_path(c.features))
-    short, _ = ce.test_clips(cache, "test", None, seed=0, max_frames=30)
+        assert np.allclose(c.path, pelvis_path(c.features))
+    short, _ = held_out_clips(cache, "test", None, seed=0, max_frames=30)
     assert all(c.frames == 30 for c in short)
-    pair = ce.test_pair(cache, "test", seed=0)
+    pair = held_out_pair(cache, "test", seed=0)
     assert pair.real and pair.key == "p0" and pair.texts == ("the lead walks", "the follower walks")
     assert np.allclose(pair.paths[0][0], 0.0, atol=1e-6)
     assert np.linalg.norm(pair.paths[1][0]) == pytest.approx(1.5, abs=1e-3)  # partner stays beside
-    synthetic = ce.test_pair(_tiny_cache(with_real_pair=False), "test", seed=0)
+    synthetic = held_out_pair(_tiny_cache(with_real_pair=False), "test", seed=0)
     assert not synthetic.real and synthetic.key == "c0+c1" and synthetic.frames == 36
-    assert ce.test_pair(cache, "train", seed=0) is None
+    assert held_out_pair(cache, "train", seed=0) is None
 
 
 def test_explicit_control_strictly_lowers_the_pelvis_error(generators):
-    runner = ce.Runner(generators["plain"], steps=3, guidance=3.5)
-    clips, _ = ce.test_clips(_tiny_cache(), "test", None, seed=0)
+    runner = Runner(generators["plain"], steps=3, guidance=3.5)
+    clips, _ = held_out_clips(_tiny_cache(), "test", None, seed=0)
     for c in clips:
-        free = runner.person(c.text, c.frames, None, 5, "none")
+        free = ce.person(runner, c.text, c.frames, None, 5, "none")
         for mask in (np.ones(c.frames, bool), ce.waypoint_mask(c.frames)):
-            steered = runner.person(c.text, c.frames, ce.masked_path(c.path, mask), 5, "explicit")
+            steered = ce.person(runner, c.text, c.frames, ce.masked_path(c.path, mask), 5, "explicit")
             before = ce.control_metrics([free], [c.path], [mask])["pelvis_cm"]
             after = ce.control_metrics([steered], [c.path], [mask])["pelvis_cm"]
             assert after < before and after < 1.0
 
 
 def test_a_mask_without_controlled_frames_gives_the_uncontrolled_result(generators):
-    runner = ce.Runner(generators["branch"], steps=3, guidance=3.5)
-    c = ce.test_clips(_tiny_cache(), "test", None, seed=0)[0][0]
-    free = runner.person(c.text, c.frames, None, 2, "none")
+    runner = Runner(generators["branch"], steps=3, guidance=3.5)
+    c = held_out_clips(_tiny_cache(), "test", None, seed=0)[0][0]
+    free = ce.person(runner, c.text, c.frames, None, 2, "none")
     empty = ce.masked_path(c.path, np.zeros(c.frames, bool))
     for setting in ("explicit", "implicit", "both"):
-        assert np.array_equal(runner.person(c.text, c.frames, empty, 2, setting), free)
+        assert np.array_equal(ce.person(runner, c.text, c.frames, empty, 2, setting), free)
     # ... while a controlled frame does change it (the comparison is not vacuous).
     one = np.zeros(c.frames, bool)
     one[-1] = True
-    assert not np.array_equal(runner.person(c.text, c.frames, ce.masked_path(c.path, one), 2, "both"), free)
+    steered = ce.person(runner, c.text, c.frames, ce.masked_path(c.path, one), 2, "both")
+    assert not np.array_equal(steered, free)
 
 
 def test_the_whole_evaluation_on_a_tiny_model(generators):
@@ -265,28 +269,25 @@ def test_the_whole_evaluation_on_a_tiny_model(generators):
         log=lines.append,
     )
     assert any("clip 3/3" in s for s in lines) and any("two people" in s for s in lines)
-    assert result["settings"]["settings"] == ["none", "explicit", "implicit", "both"]
+    assert result.settings.settings == ["none", "explicit", "implicit", "both"]
     for v in ce.VARIANTS:
-        rows = result["aggregate"][v]
+        rows = result.aggregate[v]
         assert set(rows) == set(ce.SETTINGS)
-        assert rows["explicit"]["pelvis_cm"]["mean"] < rows["none"]["pelvis_cm"]["mean"]
-        assert rows["both"]["pelvis_cm"]["mean"] < rows["none"]["pelvis_cm"]["mean"]
-        assert rows["none"]["skating_delta"]["mean"] == 0.0 and rows["none"]["pelvis_cm"]["n"] == 2
+        assert rows["explicit"]["pelvis_cm"].mean < rows["none"]["pelvis_cm"].mean
+        assert rows["both"]["pelvis_cm"].mean < rows["none"]["pelvis_cm"].mean
+        assert rows["none"]["skating_delta"].mean == 0.0 and rows["none"]["pelvis_cm"].n == 2
         assert "fid" in rows["both"] and "emb_shift" in rows["both"] and "emb_shift" not in rows["none"]
     # The aggregate is the mean over the per-seed rows.
-    per_seed = [rep["path"]["both"]["pelvis_cm"] for rep in result["replications"]]
-    assert result["aggregate"]["path"]["both"]["pelvis_cm"]["mean"] == pytest.approx(np.mean(per_seed))
-    assert result["goal_setting"] == "both" and result["goal"]["path"]["setting"] == "both"
-    pair = result["pair"]
-    assert pair["real"] and pair["person1_identical"] and pair["person2_changed"]
-    assert (
-        pair["aggregate"]["explicit"]["p2_pelvis_cm"]["mean"]
-        < pair["aggregate"]["none"]["p2_pelvis_cm"]["mean"]
-    )
-    json.dumps(result, default=float)
+    per_seed = [rep["path"]["both"]["pelvis_cm"] for rep in result.replications]
+    assert result.aggregate["path"]["both"]["pelvis_cm"].mean == pytest.approx(np.mean(per_seed))
+    assert result.goal_setting == "both" and result.goal["path"].setting == "both"
+    pair = result.pair
+    assert pair.real and pair.person1_identical and pair.person2_changed
+    assert pair.aggregate["explicit"]["p2_pelvis_cm"].mean < pair.aggregate["none"]["p2_pelvis_cm"].mean
+    json.dumps(result.to_json(), default=float)
     report = ce.build_report(result)
     assert "| both |" in report and "## Goal" in report and "bit-identical" in report
-    assert result["checkpoint"]["sha256"] == ce.sha256(generators["branch"].path, 64)
+    assert result.checkpoint.sha256 == sha256(generators["branch"].path, 64)
 
 
 def test_without_a_control_branch_only_explicit_is_evaluated(generators):
@@ -300,10 +301,10 @@ def test_without_a_control_branch_only_explicit_is_evaluated(generators):
         pairs=False,
         log=lambda s: None,
     )
-    assert result["settings"]["settings"] == ["none", "explicit"]
-    assert set(result["aggregate"]["path"]) == {"none", "explicit"}
-    assert result["goal_setting"] == "explicit" and "no control branch" in result["branch_note"]
-    assert "fid" not in result["aggregate"]["path"]["none"] and result["pair"] is None
+    assert result.settings.settings == ["none", "explicit"]
+    assert set(result.aggregate["path"]) == {"none", "explicit"}
+    assert result.goal_setting == "explicit" and "no control branch" in result.branch_note
+    assert "fid" not in result.aggregate["path"]["none"] and result.pair is None
     report = ce.build_report(result)
     assert "| implicit |" not in report and "no control branch" in report
 
@@ -314,7 +315,7 @@ def test_without_a_control_branch_only_explicit_is_evaluated(generators):
 @pytest.mark.slow
 def test_smoke_on_the_real_cache(tmp_path):
     if not (CACHE / "manifest.json").exists() or not STAGE1.exists():
-        pytest.skip("needs the dataset cache (python -m core.data build)")
+        pytest.skip("needs the dataset cache (python -m core.tools.data build)")
     out = tmp_path / "CONTROL.md"
     argv = [
         "--checkpoint",
@@ -330,7 +331,7 @@ def test_smoke_on_the_real_cache(tmp_path):
     ]
     if not EVALUATOR.with_suffix(".safetensors").exists():
         argv.append("--no-realism")
-    assert ce.main(argv) == 0
+    assert control_eval.main(argv) == 0
     result = json.loads(out.with_name("control.json").read_text())
     assert result["aggregate"]["path"]["explicit"]["pelvis_cm"]["mean"] < 3.0
     if result["pair"] is not None:

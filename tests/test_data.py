@@ -189,7 +189,7 @@ def test_nan_and_too_short_files_are_listed_and_left_out(tmp_path):
 
 
 def test_a_folder_of_only_bad_files_says_why_and_writes_nothing(tmp_path, capsys):
-    from core.data.__main__ import main
+    from core.tools.data import main
 
     folder = tmp_path / "in"
     folder.mkdir()
@@ -229,7 +229,7 @@ def test_a_lying_frame_time_is_warned_about_and_can_be_overridden(tmp_path):
 
 def test_a_header_slower_than_the_data_is_fixed_from_the_command_line(tmp_path, capsys):
     """CMU 18_01-style: 120 fps data whose header says 30 fps is read 4x slow unless told."""
-    from core.data.__main__ import main
+    from core.tools.data import main
 
     folder = tmp_path / "in"
     folder.mkdir()

@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core import body_check, motion
+from core import motion
 from core.generate import default_checkpoint, get_generator
 from core.scene import PersonSpec, SamplerSettings, SceneRequest
+from core.tools import body_check
 
 pytestmark = pytest.mark.slow
 
@@ -78,7 +79,7 @@ def test_the_named_hand_is_the_one_that_waves(generator, side):
 @pytest.mark.parametrize("name", list(body_check.PATHS))
 def test_a_drawn_path_keeps_the_walker_whole(generator, name):
     """On the pelvis path, legs as long as without the path, on the floor, facing along the path,
-    never faster than a person (core.body_check's bounds, product defaults)."""
+    never faster than a person (core.tools.body_check's bounds, product defaults)."""
     frames, path = body_check.PATHS[name]
     r = body_check.path_case(generator, SamplerSettings(seed=0), frames, path)
     assert all(r["checks"].values()), r

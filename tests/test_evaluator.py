@@ -1,4 +1,5 @@
-"""The contrastive evaluator (core.evaluator) and the evaluation tables (core.evaluate).
+"""The contrastive evaluator (core.eval.network, its training and samples) and the tables of the
+paper's metrics (core.eval.paper, core.eval.metrics).
 
 Tiny configurations and synthetic fixtures; tests that need the real dataset cache, the trained
 evaluator or a checkpoint are marked slow and skip cleanly without them.
@@ -13,14 +14,14 @@ import numpy as np
 import pytest
 import torch
 
-from core import evaluate, layout, metrics, motion
+from core import layout, motion
 from core.data.dataset import Cache
-from core.evaluator import (
+from core.eval import metrics, paper, runner
+from core.eval.network import (
     PERSON_DIM,
     Evaluator,
     EvaluatorConfig,
     Evaluators,
-    SampleSource,
     contrastive_loss,
     load_evaluators,
     pad_motions,
@@ -28,7 +29,10 @@ from core.evaluator import (
     save_evaluators,
     strip_contacts,
 )
+from core.eval.results import Stat, aggregate
+from core.eval.samples import SampleSource, select
 from core.skeleton import rest_pelvis_height, rest_positions
+from core.tools import evaluate
 
 REPO = Path(__file__).resolve().parents[1]
 CACHE = REPO / "cache" / "dataset"
@@ -344,7 +348,7 @@ def _train_cache() -> Cache:
 
 
 def _trainer(cache, tmp_path, steps: int):
-    from core.evaluator import EvaluatorTrainer
+    from core.eval.training import EvaluatorTrainer
 
     args = types.SimpleNamespace(
         seed=0,
@@ -384,13 +388,13 @@ def test_trainer_saves_and_resumes(tmp_path):
     assert load_evaluators(tmp_path / "ev").metadata["steps"] == 3
 
 
-# --- the tables of core.evaluate on constructed embeddings ------------------------------------------------
+# --- the tables of core.eval.paper on constructed embeddings ------------------------------------------------
 
 
 def test_retrieval_metrics_of_identical_embeddings():
     rng = np.random.default_rng(0)
     emb = rng.normal(size=(70, 6))
-    out = evaluate.retrieval_metrics(emb, emb.copy(), [32, 96], rng)
+    out = metrics.retrieval_metrics(emb, emb.copy(), [32, 96], rng)
     assert out["top1@32"] == out["top2@32"] == out["top3@32"] == 1.0
     assert out["mm_dist"] == pytest.approx(0.0, abs=1e-6)
     assert "top1@96" not in out  # 70 < 96: not a full batch
@@ -398,7 +402,7 @@ def test_retrieval_metrics_of_identical_embeddings():
 
 def test_retrieval_metrics_of_unrelated_embeddings_are_near_chance():
     rng = np.random.default_rng(1)
-    out = evaluate.retrieval_metrics(rng.normal(size=(3200, 8)), rng.normal(size=(3200, 8)), [32], rng)
+    out = metrics.retrieval_metrics(rng.normal(size=(3200, 8)), rng.normal(size=(3200, 8)), [32], rng)
     assert out["top1@32"] == pytest.approx(1 / 32, abs=0.012)
     assert out["top3@32"] == pytest.approx(3 / 32, abs=0.02)
 
@@ -409,24 +413,24 @@ def test_retrieval_metrics_shuffle_keeps_the_pairs():
     text = np.eye(32) * 10
     motion_emb = text.copy()
     motion_emb[:16] = text[:16][::-1]  # the first 16 texts are nearest to another motion
-    out = evaluate.retrieval_metrics(text, motion_emb, [32], rng)
+    out = metrics.retrieval_metrics(text, motion_emb, [32], rng)
     assert out["top1@32"] == pytest.approx(0.5)
 
 
 def test_set_metrics_against_constructed_values():
     rng = np.random.default_rng(3)
     emb = rng.normal(size=(64, 5))
-    out = evaluate.set_metrics(emb, emb, emb, [32], rng)
+    out = metrics.set_metrics(emb, emb, emb, [32], rng)
     assert out["fid"] == pytest.approx(0.0, abs=1e-8)
     assert out["top1@32"] == 1.0
     # Diversity with 64 pairs: both draws are permutations of the same 64 rows
     assert 0 < out["diversity"] < metrics.EMB_SCALE * 2 * np.abs(emb).max() * np.sqrt(5)
-    shifted = evaluate.set_metrics(emb, emb + 1.0, emb, [32], rng)
+    shifted = metrics.set_metrics(emb, emb + 1.0, emb, [32], rng)
     assert shifted["fid"] == pytest.approx(metrics.EMB_SCALE**2 * 5, rel=1e-6)  # |6 * shift|^2 over 5 dims
     mm = np.repeat(emb[:4, None], 6, axis=1)
-    assert evaluate.set_metrics(emb, emb, emb, [32], rng, mm_emb=mm)["multimodality"] == 0.0
+    assert metrics.set_metrics(emb, emb, emb, [32], rng, mm_emb=mm)["multimodality"] == 0.0
     mm += np.arange(6)[None, :, None]  # repeat r moved by r along every axis
-    assert evaluate.set_metrics(emb, emb, emb, [32], rng, mm_emb=mm)["multimodality"] > 0
+    assert metrics.set_metrics(emb, emb, emb, [32], rng, mm_emb=mm)["multimodality"] > 0
 
 
 def test_diversity_of_two_clusters_is_known():
@@ -434,7 +438,7 @@ def test_diversity_of_two_clusters_is_known():
     rng = np.random.default_rng(5)
     emb = np.zeros((400, 2))
     emb[1::2, 0] = 1.0
-    out = evaluate.set_metrics(emb, emb, emb, [32], rng)
+    out = metrics.set_metrics(emb, emb, emb, [32], rng)
     # each cross-cluster pair contributes 6 * 1 / 2 = 3; the share of such pairs is ~1/2
     assert out["diversity"] == pytest.approx(1.5, abs=0.3)
 
@@ -447,43 +451,43 @@ def _standing(frames: int, x: float = 0.0, lift: float = 0.0) -> np.ndarray:
 
 
 def test_physical_metrics_of_constructed_scenes():
-    still = evaluate.physical_metrics([[_standing(30)]])
+    still = metrics.physical_metrics([[_standing(30)]])
     assert {k: still[k] for k in ("foot_skating", "floating", "penetration")} == dict.fromkeys(
         ("foot_skating", "floating", "penetration"), 0.0
     )
     assert still["bone_cm"] < 1e-9 and still["pelvis_speed"] == 0.0 and "facing_deg" not in still
-    out = evaluate.physical_metrics([[_standing(30), _standing(30, x=3.0, lift=0.5)]])
+    out = metrics.physical_metrics([[_standing(30), _standing(30, x=3.0, lift=0.5)]])
     assert out["floating"] == pytest.approx(0.5)  # one of the two people floats all the time
     assert out["interpenetration"] == 0.0  # 3 m apart
-    sunk = evaluate.physical_metrics([[_standing(30, lift=-0.3)]])
+    sunk = metrics.physical_metrics([[_standing(30, lift=-0.3)]])
     assert sunk["penetration"] == 1.0
-    overlap = evaluate.physical_metrics(
+    overlap = metrics.physical_metrics(
         [[_standing(30), _standing(30)], [_standing(30), _standing(30, x=3.0)]]
     )
     assert overlap["interpenetration"] == pytest.approx(0.5)  # scene 1 always, scene 2 never
-    three = evaluate.physical_metrics([[_standing(30), _standing(30), _standing(30, x=3.0)]])
+    three = metrics.physical_metrics([[_standing(30), _standing(30), _standing(30, x=3.0)]])
     assert three["interpenetration"] == pytest.approx(1 / 3)  # one of the three pairs overlaps
 
 
 def test_aggregate_and_table():
     reps = [{"fid": 1.0, "top1@32": 0.5}, {"fid": 3.0, "top1@32": 0.7}, {"fid": 2.0}]
-    agg = evaluate.aggregate(reps)
+    agg = aggregate(reps)
     mean, ci = metrics.confidence_interval([1.0, 3.0, 2.0])
-    assert agg["fid"] == {"mean": mean, "ci": ci, "n": 3}
-    assert agg["top1@32"]["n"] == 2 and agg["top1@32"]["mean"] == pytest.approx(0.6)
-    table = evaluate.markdown_table({"A": agg, "B": {}}, [("fid", "FID"), ("diversity", "Div")])
+    assert agg["fid"] == Stat(mean, ci, 3)
+    assert agg["top1@32"].n == 2 and agg["top1@32"].mean == pytest.approx(0.6)
+    table = runner.markdown_table({"A": agg, "B": {}}, [("fid", "FID"), ("diversity", "Div")])
     lines = table.splitlines()
     assert lines[0] == "| Method | FID | Div |"
     assert lines[2] == f"| A | {mean:.3f} ± {ci:.3f} | – |"
     assert lines[3] == "| B | – | – |"
-    cols = [k for k, _ in evaluate.protocol_columns([32, 96])]
+    cols = [c.key for c in paper.protocol_columns([32, 96])]
     assert cols[:6] == ["top1@32", "top2@32", "top3@32", "top1@96", "top2@96", "top3@96"]
-    assert "multimodality" not in [k for k, _ in evaluate.protocol_columns([32], with_mm=False)]
+    assert "multimodality" not in [c.key for c in paper.protocol_columns([32], with_mm=False)]
 
 
 def test_features_of_generated_people_are_in_the_first_persons_frame():
     a, b = _walk(20, 2.0, 0.02), _walk(20, 4.0, 0.0)
-    feats = evaluate.features_of([a, b])
+    feats = runner.features_of([a, b])
     assert feats.shape == (20, 2, 262)
     pos = motion.positions_from_features(feats[0])  # [2, 22, 3] at frame 0
     assert np.allclose(pos[0, 0, [0, 2]], 0.0, atol=1e-6)
@@ -491,17 +495,17 @@ def test_features_of_generated_people_are_in_the_first_persons_frame():
 
 
 def test_select_keeps_the_real_pairs_and_is_deterministic():
-    chosen = evaluate.select(100, 10, seed=3, always=2)
+    chosen = select(100, 10, seed=3, always=2)
     assert chosen[:2] == [0, 1] and len(chosen) == 10 and len(set(chosen)) == 10
-    assert chosen == evaluate.select(100, 10, seed=3, always=2)
-    assert sorted(evaluate.select(5, None, seed=0)) == [0, 1, 2, 3, 4]
+    assert chosen == select(100, 10, seed=3, always=2)
+    assert sorted(select(5, None, seed=0)) == [0, 1, 2, 3, 4]
 
 
 def test_generation_length_matches_the_real_clip():
     s = types.SimpleNamespace(motion=np.zeros((120, 1, 262)))
-    assert evaluate.gen_frames(s) == 121
+    assert paper.gen_frames(s) == 121
     s.motion = np.zeros((299, 1, 262))
-    assert evaluate.gen_frames(s) == 300
+    assert paper.gen_frames(s) == 300
 
 
 # --- real data (slow) ------------------------------------------------------------------------------------
@@ -516,7 +520,7 @@ def _need(path: Path):
 def test_trained_evaluator_retrieves_real_test_clips_above_chance():
     _need(CACHE / "manifest.json")
     _need(EVALUATOR.with_suffix(".safetensors"))
-    from core.evaluator import held_out_accuracy
+    from core.eval.accuracy import held_out_accuracy
 
     acc = held_out_accuracy(load_evaluators(EVALUATOR), Cache.load(CACHE), "test", draws=1, batch_sizes=(32,))
     for variant in ("single", "pair"):
@@ -544,10 +548,10 @@ def test_evaluate_command_writes_the_report(tmp_path):
     argv += ["--mm-prompts", "1", "--mm-repeats", "2", "--three-person-scenes", "1", "--out", str(out)]
     assert evaluate.main(argv) == 0
     text = out.read_text()
-    for name in (evaluate.REAL_SINGLE, evaluate.GEN_PAIR, evaluate.ABL_DROPPED, evaluate.GEN_THREE):
+    for name in (paper.REAL_SINGLE, paper.GEN_PAIR, paper.ABL_DROPPED, paper.GEN_THREE):
         assert name in text
     import json
 
     result = json.loads((tmp_path / "results.json").read_text())
-    assert result["counts"][evaluate.GEN_SINGLE] == 2
-    assert result["aggregate"][evaluate.GEN_THREE]["interpenetration"]["n"] == 1
+    assert result["counts"][paper.GEN_SINGLE] == 2
+    assert result["aggregate"][paper.GEN_THREE]["interpenetration"]["n"] == 1

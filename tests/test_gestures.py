@@ -1,4 +1,4 @@
-"""The gesture measures of core.sanity, checked on the real clips they are meant to recognise."""
+"""The gesture measures of core.tools.sanity, checked on the real clips they are meant to recognise."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ def clips():
     from core.data.dataset import Cache
 
     if not (CACHE / "manifest.json").exists():
-        pytest.skip("no dataset cache (python -m core.data build)")
+        pytest.skip("no dataset cache (python -m core.tools.data build)")
     cache = Cache.load(CACHE)
     out = defaultdict(list)
     for entry in cache.manifest["clips"]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core import metrics
+from core.eval import metrics
 from core.skeleton import FOOT_HEIGHT_THRESHOLDS, FOOT_JOINTS, rest_pelvis_height, rest_positions
 
 # --- FID --------------------------------------------------------------------------------------------

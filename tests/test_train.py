@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 import torch
 
-from core import train
+from core import training_state
 from core.data import build, sources
 from core.model.checkpoint import load_checkpoint
+from core.tools import train
 from tests.test_data import write_walk
 
 TINY = ["--layers", "2", "--latent-dim", "32", "--heads", "2", "--ff", "64", "--threads", "1"]
@@ -95,7 +96,7 @@ def test_two_processes_train_together(cache, tmp_path):
     if torchrun is None:
         pytest.skip("torchrun not installed beside this Python")
     out = tmp_path / "ddp"
-    cmd = [torchrun, "--nproc_per_node", "2", "-m", "core.train", "--stage", "1", "--cache", str(cache)]
+    cmd = [torchrun, "--nproc_per_node", "2", "-m", "core.tools.train", "--stage", "1", "--cache", str(cache)]
     cmd += ["--out", str(out), "--steps", "2", *TINY, *FAST]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=train.REPO)
     assert done.returncode == 0, done.stderr[-2000:]
@@ -167,11 +168,11 @@ def test_stage_one_continued_from_a_merged_checkpoint_leaves_the_control_branch_
 
 
 def test_the_learning_rate_anneals_over_whichever_budget_runs_out_first():
-    assert train.lr_at(0, 1000, 1.0, 10) == pytest.approx(0.1)
-    assert train.lr_at(10, 1000, 1.0, 10) == pytest.approx(1.0)
-    assert train.lr_at(505, 1000, 1.0, 10) == pytest.approx(0.5)  # half the steps
-    assert train.lr_at(20, 1000, 1.0, 10, time_share=0.5) == pytest.approx(0.5)  # half the minutes
-    assert train.lr_at(20, 1000, 1.0, 10, time_share=1.2) == 0.0
+    assert training_state.lr_at(0, 1000, 1.0, 10) == pytest.approx(0.1)
+    assert training_state.lr_at(10, 1000, 1.0, 10) == pytest.approx(1.0)
+    assert training_state.lr_at(505, 1000, 1.0, 10) == pytest.approx(0.5)  # half the steps
+    assert training_state.lr_at(20, 1000, 1.0, 10, time_share=0.5) == pytest.approx(0.5)  # half the minutes
+    assert training_state.lr_at(20, 1000, 1.0, 10, time_share=1.2) == 0.0
 
 
 def test_a_packed_cache_trains_with_caption_vectors_and_loader_workers(cache, tmp_path):

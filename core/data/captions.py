@@ -1,4 +1,4 @@
-"""The texts the model learns from: captions built from dataset labels, and mirrored texts.
+"""The texts the model learns from: captions built from dataset labels.
 
 The text encoder only generalises if it sees varied language for the same motion, so every
 labelled clip gets many phrasings (deterministic, in a fixed order: the builder may take the first
@@ -17,14 +17,12 @@ right hand only; ``byebye`` moves both hands. Dataset-1 ``walk-left`` / ``walk-r
 side steps: the body mostly faces the direction of travel (about 20-45 degrees turned toward the
 stage front), walking toward the performer's left / right as seen from the stage front.
 
-``mirror_text`` swaps left/right and clockwise/counterclockwise in one pass (the official code's
-chain of replacements turns "counterclockwise" into "countercounterclockwise").
+The mirrored text of a mirrored clip is core.text_mirror's.
 """
 
 from __future__ import annotations
 
 import csv
-import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -303,39 +301,6 @@ def _agree(caption: str) -> str:
     return caption
 
 
-_BANDAI_NAME = re.compile(r"^(dataset-\d+)_([a-z-]+)_([a-z-]+)_(\d+)$")
-
-
-def _clip_stem(path: str | Path) -> str:
-    name = Path(path).name
-    for ext in (".gz", ".bvh", ".json"):
-        name = name.removesuffix(ext)
-    return name
-
-
-def bandai_labels(clip: str | Path) -> tuple[str, str]:
-    """(content, style) of a Bandai-Namco clip from its .json and the dataset's cfg label files.
-
-    The labels are 0-based line indices into ``cfg/content_label.txt`` / ``cfg/style_label.txt``
-    (checked against the file names of all 2,974 clips). Raises ValueError if the json disagrees
-    with the file name.
-    """
-    clip = Path(clip)
-    stem = _clip_stem(clip)
-    m = _BANDAI_NAME.match(stem)
-    if not m:
-        raise ValueError(f"not a Bandai-Namco clip name: {clip.name}")
-    cfg = clip.parent.parent / "cfg"
-    label = json.loads(clip.with_name(stem + ".json").read_text())
-    contents = (cfg / "content_label.txt").read_text().split()
-    styles = (cfg / "style_label.txt").read_text().split()
-    content = contents[label["content"]].split("_", 1)[1]
-    style = styles[label["style"]].split("_", 1)[1]
-    if (content, style) != (m.group(2), m.group(3)):
-        raise ValueError(f"{clip.name}: json says {content}/{style}")
-    return content, style
-
-
 # --------------------------------------------------------------------------------------------
 # CMU
 # --------------------------------------------------------------------------------------------
@@ -541,8 +506,6 @@ def cmu_captions(subject: int, trial: int, table: dict[tuple[int, int], str]) ->
 # Two people: CMU salsa pairs and synthetic pairs
 # --------------------------------------------------------------------------------------------
 
-SALSA_ROLES = {60: "lead", 61: "follow"}
-
 # Line-aligned like InterHuman's annots / separate_annots: index i of the three lists go together.
 SALSA_LEAD = (
     "the lead dancer leads a salsa dance with a partner",
@@ -660,72 +623,3 @@ def synthetic_interaction_captions(caption_a: str, caption_b: str, arrangement: 
             f"{clauses[0]}; one person {a} and the other {b}",
         ]
     )
-
-
-# --------------------------------------------------------------------------------------------
-# Mirroring
-# --------------------------------------------------------------------------------------------
-
-_MIRROR_RE = re.compile(
-    r"(?P<keep>\ball right\b|\bright (?:away|now|here|there|in front|next to)\b)"
-    r"|\b(?P<art>an? )?(?P<rot>counter-?clockwise|anti-?clockwise|clockwise)\b"
-    r"|\b(?P<side>left|right)(?=(?:hand|handed|hander|ward|wards|most|foot|footed|arm|leg|side)?\b)",
-    re.IGNORECASE,
-)
-
-
-def _match_case(src: str, word: str) -> str:
-    if len(src) > 1 and src.isupper():
-        return word.upper()
-    if src[:1].isupper():
-        return word[:1].upper() + word[1:]
-    return word
-
-
-def mirror_text(text: str) -> str:
-    """The text of the left-right mirrored motion: left<->right (also 'left-hand', 'lefthand',
-    'leftward'), clockwise<->counterclockwise (anticlockwise, counter-clockwise and anti-clockwise
-    become clockwise), in one pass, on word boundaries, keeping capitalisation. Idioms where 'right'
-    is not a side ('right away', 'right now', 'all right', ...) are left alone."""
-
-    def swap(m: re.Match) -> str:
-        src = m.group(0)
-        if m.group("keep"):
-            return src
-        if m.group("rot"):
-            rot = m.group("rot")
-            new = _match_case(rot, "counterclockwise" if rot.lower() == "clockwise" else "clockwise")
-            art = m.group("art")
-            return f"{_match_case(art, article(new))} {new}" if art else new
-        return _match_case(src, "right" if src.lower() == "left" else "left")
-
-    return _MIRROR_RE.sub(swap, text)
-
-
-# --------------------------------------------------------------------------------------------
-# Any clip by its file
-# --------------------------------------------------------------------------------------------
-
-_CMU_NAME = re.compile(r"^(\d+)_(\d+)(?:_scaled)?$")
-
-
-def clip_captions(clip: str | Path, cmu_table: dict[tuple[int, int], str] | None = None) -> list[str]:
-    """All captions of a clip in the shared data, by its file: Bandai-Namco by its labels, CMU
-    subjects 60/61 as salsa partners, other CMU trials by ``cmu_table``. [] if none are known."""
-    stem = _clip_stem(clip)
-    if _BANDAI_NAME.match(stem):
-        return bandai_captions(*bandai_labels(clip))
-    m = _CMU_NAME.match(stem)
-    if m:
-        subject, trial = int(m.group(1)), int(m.group(2))
-        if subject in SALSA_ROLES:
-            return salsa_person_captions(SALSA_ROLES[subject])
-        if cmu_table is not None and (subject, trial) in cmu_table:
-            return cmu_captions(subject, trial, cmu_table)
-    return []
-
-
-def caption_for(clip: str | Path, index: int = 0, cmu_table: dict[tuple[int, int], str] | None = None) -> str:
-    """One caption of a clip (``index`` cycles through ``clip_captions``); '' if it has none."""
-    texts = clip_captions(clip, cmu_table)
-    return texts[index % len(texts)] if texts else ""

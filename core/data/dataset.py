@@ -26,7 +26,9 @@ class Cache:
     def load(cls, path: Path) -> Cache:
         path = Path(path)
         if not (path / "manifest.json").exists():
-            raise FileNotFoundError(f"no dataset cache at {path}: build it with `python -m core.data build`")
+            raise FileNotFoundError(
+                f"no dataset cache at {path}: build it with `python -m core.tools.data build`"
+            )
         tensors = load_file(str(path / "features.safetensors"))
         manifest = json.loads((path / "manifest.json").read_text())
         return cls(tensors["features"], motion.Normalizer(tensors["mean"], tensors["std"]), manifest)

@@ -1,7 +1,7 @@
 """One point of a training run's learning curve: one-person metrics of a checkpoint on the
 validation split (64 clips, 20 steps, one replication), appended as a JSON line to ``--log``.
 
-    python scripts/learning_curve.py runs/stage1/last.safetensors --log runs/stage1/curve.jsonl
+    python -m core.tools.learning_curve runs/stage1/last.safetensors --log runs/stage1/curve.jsonl
 
 The checkpoint is copied first, so a run that writes it meanwhile cannot change what is measured.
 """
@@ -15,15 +15,14 @@ import sys
 import tempfile
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
-
-from core import evaluate  # noqa: E402
-from core.model.checkpoint import load_checkpoint  # noqa: E402
+from ..eval import paper
+from ..model.checkpoint import load_checkpoint
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(
+        prog="python -m core.tools.learning_curve", description=__doc__.split("\n\n")[0]
+    )
     p.add_argument("checkpoint", type=Path)
     p.add_argument("--log", type=Path, required=True)
     p.add_argument("--label", default="")
@@ -34,14 +33,13 @@ def main(argv=None) -> int:
         shutil.copy(args.checkpoint, ckpt)
         shutil.copy(args.checkpoint.with_suffix(".json"), ckpt.with_suffix(".json"))
         meta = load_checkpoint(ckpt).metadata
-        out = Path(tmp) / "eval.md"
-        evaluate.main([
+        evaluation = paper.parse_args([
             "--checkpoint", str(ckpt), "--split", "val", "--no-pairs", "--replications", "1",
             "--max-clips", str(args.clips), "--mm-prompts", "2", "--mm-repeats", "2",
-            "--three-person-scenes", "0", "--out", str(out), "--log-every", "1000",
+            "--three-person-scenes", "0", "--out", str(Path(tmp) / "eval.md"), "--log-every", "1000",
         ])  # fmt: skip
-        result = json.loads(out.with_name("results.json").read_text())
-    gen = {k: round(v["mean"], 4) for k, v in result["aggregate"]["Generated (one person)"].items()}
+        result = paper.run(evaluation)
+    gen = {k: round(v.mean, 4) for k, v in result.aggregate[paper.GEN_SINGLE].items()}
     point = {
         "label": args.label or str(args.checkpoint),
         "steps": meta.get("steps"),

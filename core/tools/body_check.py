@@ -1,4 +1,4 @@
-"""``python -m core.body_check``: does every feature that moves a person keep a person a person?
+"""``python -m core.tools.body_check``: does every feature that moves a person keep a person a person?
 
 Drawn paths (a line, a circle, an S-curve, way-points), one to four people, a salsa pair, a person
 walking over to another, three walkers side by side and a "Start At" placement, generated with
@@ -23,13 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
-from . import integrity, layout, metrics
-from .generate import Generator, default_checkpoint
-from .motion import facing
-from .rotations import heading_of
-from .scene import PersonSpec, Placement, SamplerSettings, SceneRequest
+from .. import integrity, layout
+from ..eval import metrics
+from ..generate import Generator, default_checkpoint
+from ..motion import facing
+from ..rotations import heading_of
+from ..scene import PersonSpec, Placement, SamplerSettings, SceneRequest
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 WALK = "a person walks forward"
 
 # The bounds (metres, m/s, degrees).
@@ -214,7 +215,7 @@ def report(result: dict) -> str:
     lines = [
         "# Body integrity",
         "",
-        f"`python -m core.body_check` on `{result['checkpoint']}`, {result['steps']} DDIM steps, "
+        f"`python -m core.tools.body_check` on `{result['checkpoint']}`, {result['steps']} DDIM steps, "
         f"seeds 0..{result['seeds'] - 1}, product defaults otherwise ({result['seconds']:.0f} s).",
         'Walking prompt for paths: "' + WALK + '". Bounds: pelvis on the path ≤ '
         f"{PATH_CM:g} cm; leg length within {LEG_CM:g} cm of the same prompt without a path; lowest "
@@ -260,7 +261,7 @@ def _is_body(key: str) -> bool:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m core.body_check", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m core.tools.body_check", description=__doc__.splitlines()[0])
     p.add_argument("--checkpoint", type=Path, default=default_checkpoint())
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--steps", type=int, default=50)

@@ -1,11 +1,11 @@
-"""``python -m core.bench``: how fast generation is, as ratios measured in one run.
+"""``python -m core.tools.bench``: how fast generation is, as ratios measured in one run.
 
 For N = 1, 2, 4 people of 10 s at 50 steps it prints seconds per person and in total, the cost of
 person k against person 1, the same scene in float32 (where the chosen precision is another), and
 the ratio against a naive baseline (float32, two guidance passes per step, no inference mode) run
 on the same inputs; then the sampler's achieved GFLOP/s against a matmul peak measured here in the
 same float type. Numbers are for this machine at this moment: compare ratios, not seconds.
-``--train`` measures training instead (``core.bench_train``).
+``--train`` measures training instead (``core.tools.bench_train``).
 """
 
 from __future__ import annotations
@@ -17,10 +17,10 @@ import time
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from . import layout
-from .generate import Generator, default_checkpoint
-from .model.precision import PRECISIONS, resolve
-from .scene import PersonSpec, SamplerSettings, SceneRequest
+from .. import layout
+from ..generate import Generator, default_checkpoint
+from ..model.precision import PRECISIONS, resolve
+from ..scene import PersonSpec, SamplerSettings, SceneRequest
 
 PROMPTS = (
     "a person waves with the right hand",
@@ -79,8 +79,10 @@ def main(argv=None) -> int:
         from . import bench_train
 
         return bench_train.main([a for a in argv if a != "--train"])
-    p = argparse.ArgumentParser(prog="python -m core.bench", description=__doc__)
-    p.add_argument("--train", action="store_true", help="training throughput instead (see core.bench_train)")
+    p = argparse.ArgumentParser(prog="python -m core.tools.bench", description=__doc__)
+    p.add_argument(
+        "--train", action="store_true", help="training throughput instead (see core.tools.bench_train)"
+    )
     p.add_argument("--checkpoint", default=str(default_checkpoint()))
     p.add_argument("--seconds", type=float, default=10.0)
     p.add_argument("--steps", type=int, default=50)

@@ -1,4 +1,5 @@
-"""``python -m core.data build|stats|measure-skeleton``: the dataset cache from the command line."""
+"""``python -m core.tools.data build|stats|measure-skeleton|pack|unpack``: the dataset cache from the
+command line."""
 
 from __future__ import annotations
 
@@ -15,18 +16,24 @@ DEFAULT_DATA = REPO.parent / "shared" / "data"
 DEFAULT_CACHE = REPO / "cache" / "dataset"
 
 
-def progress_bar(done: int, total: int, start=[None]) -> None:  # noqa: B006 - remembers the start time
-    start[0] = start[0] or time.time()
-    width = 30
-    filled = int(width * done / max(total, 1))
-    rate = done / max(time.time() - start[0], 1e-6)
-    eta = (total - done) / max(rate, 1e-6)
-    sys.stderr.write(
-        f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} clips  {rate:.1f}/s  eta {eta:.0f}s"
-    )
-    if done == total:
-        sys.stderr.write("\n")
-    sys.stderr.flush()
+class ProgressBar:
+    """A one-line progress bar on stderr, timed from the first call."""
+
+    def __init__(self, width: int = 30):
+        self.width, self.start = width, None
+
+    def __call__(self, done: int, total: int) -> None:
+        self.start = self.start or time.time()
+        width = self.width
+        filled = int(width * done / max(total, 1))
+        rate = done / max(time.time() - self.start, 1e-6)
+        eta = (total - done) / max(rate, 1e-6)
+        sys.stderr.write(
+            f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} clips  {rate:.1f}/s  eta {eta:.0f}s"
+        )
+        if done == total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
 
 
 def print_statistics(manifest: dict) -> None:
@@ -50,7 +57,7 @@ def print_statistics(manifest: dict) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m core.data", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m core.tools.data", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     b = sub.add_parser("build", help="read the BVH sources and write (or resume) the cache")
     b.add_argument("--data", type=Path, default=DEFAULT_DATA, help="the shared data folder (../shared/data)")
@@ -80,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     if args.command in ("pack", "unpack"):
-        from . import pack
+        from ..data import pack
 
         if args.command == "unpack":
             manifest = pack.unpack(args.packed, args.out)
@@ -98,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"packed {args.cache} into {args.out}: {size / 1e6:.1f} MB, {len(texts)} caption vectors")
         return 0
 
-    from . import build, sources
+    from ..data import build, sources
 
     if args.command == "build":
         if args.frame_time is not None and not (0 < args.frame_time < 1):
@@ -119,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
             print("error: no BVH files found", file=sys.stderr)
             return 2
         try:
-            manifest = build.build(raws, args.out, args.workers, args.synthetic_pairs, progress=progress_bar)
+            manifest = build.build(raws, args.out, args.workers, args.synthetic_pairs, progress=ProgressBar())
         except build.BuildError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 1

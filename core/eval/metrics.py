@@ -10,6 +10,9 @@ Two families:
   foot skating, floating, ground penetration, interpenetration of two bodies, and control error in
   the style of OmniControl.
 
+At the end, the metrics of one set as the paper's tables report them (:func:`set_metrics`,
+:func:`physical_metrics`): a metric added there is a key of every row of core.eval.paper.
+
 scipy is not a dependency, so the matrix square root for FID is done with symmetric
 eigendecompositions (see :func:`frechet_distance`).
 """
@@ -21,8 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .layout import FPS
-from .skeleton import BONES, FOOT_JOINTS, NUM_JOINTS, PELVIS
+from .. import integrity
+from ..layout import FPS
+from ..skeleton import BONES, FOOT_JOINTS, NUM_JOINTS, PELVIS
 
 # --- protocol constants (reference §5.2) -----------------------------------------------------------
 
@@ -471,3 +475,78 @@ def pelvis_path_error(
     pelvis_xz = positions[..., PELVIS, :][..., list(GROUND)]
     dist = np.linalg.norm(pelvis_xz - np.asarray(path_xz, np.float64), axis=-1)
     return _control_stats(dist, mask, thresholds)
+
+
+# --- metrics of one set (the rows of the paper's tables) -------------------------------------------
+
+
+def retrieval_metrics(
+    text_emb: np.ndarray, motion_emb: np.ndarray, batch_sizes: list[int], rng: np.random.Generator
+) -> dict[str, float]:
+    """R-precision top-1/2/3 per batch size and MM-Dist at the first batch size.
+
+    The pairs are shuffled once (the protocol's shuffled loader), then cut into full batches
+    (drop_last). Batch sizes larger than the set are skipped (no key in the result).
+    """
+    n = len(text_emb)
+    order = rng.permutation(n)
+    text_emb, motion_emb = np.asarray(text_emb)[order], np.asarray(motion_emb)[order]
+    out = {}
+    for i, bs in enumerate(batch_sizes):
+        if n < bs:
+            continue
+        r = r_precision(text_emb, motion_emb, batch_size=bs)
+        for k in range(3):
+            out[f"top{k + 1}@{bs}"] = float(r[k])
+        if i == 0:
+            out["mm_dist"] = mm_dist(text_emb, motion_emb, batch_size=bs)
+    return out
+
+
+def set_metrics(
+    text_emb: np.ndarray,
+    motion_emb: np.ndarray,
+    reference_emb: np.ndarray,
+    batch_sizes: list[int],
+    rng: np.random.Generator,
+    mm_emb: np.ndarray | None = None,
+    mm_times: int = MM_NUM_TIMES,
+) -> dict[str, float]:
+    """The protocol's metrics of one set of (caption, motion) embeddings [N, D].
+
+    FID against ``reference_emb`` (the real test set) and Diversity on ``EMB_SCALE`` (6x)
+    embeddings, Diversity with min(300, N) pairs; R-precision and MM-Dist on unscaled embeddings
+    (:func:`retrieval_metrics`); MultiModality on ``mm_emb`` [prompts, repeats, D] with
+    min(``mm_times``, repeats) pairs, when given.
+    """
+    s = EMB_SCALE
+    out = retrieval_metrics(text_emb, motion_emb, batch_sizes, rng)
+    out["fid"] = fid(s * np.asarray(reference_emb), s * np.asarray(motion_emb))
+    out["diversity"] = diversity(motion_emb, pairs=min(DIVERSITY_PAIRS, len(motion_emb)), rng=rng)
+    if mm_emb is not None:
+        out["multimodality"] = multimodality(mm_emb, times=min(mm_times, mm_emb.shape[1]), rng=rng)
+    return out
+
+
+def physical_metrics(scenes: list[list[np.ndarray]]) -> dict[str, float]:
+    """Physical plausibility of scenes, each a list of one joint array [F, 22, 3] per person.
+
+    Foot skating, floating and ground penetration are averaged over every person of every scene;
+    interpenetration over every pair of people within a scene (absent for one-person scenes).
+    """
+    per_person = {"foot_skating": [], "floating": [], "penetration": []}
+    inter = []
+    for people in scenes:
+        for p in people:
+            per_person["foot_skating"].append(foot_skating_ratio(p))
+            per_person["floating"].append(floating_ratio(p))
+            per_person["penetration"].append(ground_penetration(p))
+        for i in range(len(people)):
+            for j in range(i + 1, len(people)):
+                n = min(len(people[i]), len(people[j]))
+                inter.append(interpenetration_ratio(people[i][:n], people[j][:n]))
+    out = {k: float(np.mean(v)) for k, v in per_person.items() if v}
+    if inter:
+        out["interpenetration"] = float(np.mean(inter))
+    out.update(integrity.body_means([p for people in scenes for p in people]))
+    return out

@@ -1,4 +1,4 @@
-"""``python -m core.sanity``: does a checkpoint do what the prompts say? Measured, not eyeballed.
+"""``python -m core.tools.sanity``: does a checkpoint do what the prompts say? Measured, not eyeballed.
 
 - "a person walks forward": pelvis ground travel over 4 s (want > 1 m);
 - the vocabulary, in words the captions do not use (``core.gestures`` says what counts): a bow
@@ -23,11 +23,12 @@ from dataclasses import replace
 
 import numpy as np
 
-from . import gestures, metrics
-from .generate import Generator, default_checkpoint
-from .model.precision import PRECISIONS, resolve
-from .scene import PersonSpec, SamplerSettings, SceneRequest
-from .skeleton import JOINT_INDEX
+from .. import gestures
+from ..eval import metrics
+from ..generate import Generator, default_checkpoint
+from ..model.precision import PRECISIONS, resolve
+from ..scene import PersonSpec, SamplerSettings, SceneRequest
+from ..skeleton import JOINT_INDEX
 
 R_WRIST, R_SHOULDER = JOINT_INDEX["right_wrist"], JOINT_INDEX["right_shoulder"]
 
@@ -143,7 +144,7 @@ CHECKS = {**VOCABULARY, "wave": wave, "salsa": salsa, "spacing": spacing, "crowd
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m core.sanity", description=__doc__)
+    p = argparse.ArgumentParser(prog="python -m core.tools.sanity", description=__doc__)
     p.add_argument("--checkpoint", default=str(default_checkpoint()))
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--steps", type=int, default=50)

@@ -1,11 +1,11 @@
-"""``python -m core.train``: stage 1 (generation module), stage 2 (interaction module) or stage 3
+"""``python -m core.tools.train``: stage 1 (generation module), stage 2 (interaction module) or stage 3
 (the spatial control branch, on single people with random joint hints; everything else frozen).
 
 A plain loop: sample a batch, embed its texts (cached), one AdamW step, an EMA of the weights.
 Every few minutes it writes ``last.safetensors`` (EMA weights, loadable by generation) and
 ``last.train.safetensors`` + ``.json`` (raw weights, optimiser moments, step, RNG) so that
 ``--resume`` continues where it stopped. A progress line goes to stdout and ``train.log``.
-Multi-GPU: ``torchrun --nproc_per_node N -m core.train …`` runs one process a GPU (torch.distributed,
+Multi-GPU: ``torchrun --nproc_per_node N -m core.tools.train …`` runs one process a GPU (torch.distributed,
 gradients all-reduced every step; each rank samples its own batches).
 """
 
@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import json
-import math
 import os
 import sys
 import time
@@ -22,18 +20,18 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from safetensors.torch import load_file, save_file
 
-from . import text as text_module
-from .data.dataset import Cache, PairMotionDataset, SingleMotionDataset, collate
-from .data.hints import HintMotionDataset
-from .model.checkpoint import load_checkpoint, save_checkpoint
-from .model.config import ModelConfig
-from .model.freemotion import FreeMotion
-from .model.precision import native_bfloat16
-from .provenance import git_commit
+from .. import text as text_module
+from .. import training_state
+from ..data.dataset import Cache, PairMotionDataset, SingleMotionDataset, collate
+from ..data.hints import HintMotionDataset
+from ..model.checkpoint import load_checkpoint, save_checkpoint
+from ..model.config import ModelConfig
+from ..model.freemotion import FreeMotion
+from ..model.precision import native_bfloat16
+from ..provenance import git_commit
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def embed(encoder, texts: list[str], device) -> torch.Tensor:
@@ -77,16 +75,6 @@ class _Batches(torch.utils.data.IterableDataset):
             yield draw_batch(self.data, rng, self.args, self.normalizer)
 
 
-def lr_at(step: int, total: int, base: float, warmup: int, time_share: float = 0.0) -> float:
-    """Linear warm-up, then a cosine to zero over the steps or over the time budget (``time_share``:
-    the share of it spent), whichever runs out first: a run capped by minutes still anneals, on
-    any machine, whatever its speed."""
-    if step < warmup:
-        return base * (step + 1) / warmup
-    progress = max((step - warmup) / max(1, total - warmup), time_share)
-    return base * 0.5 * (1 + math.cos(math.pi * min(1.0, progress)))
-
-
 class Trainer:
     def __init__(self, args):
         self.args = args
@@ -107,7 +95,7 @@ class Trainer:
         self.cache = Cache.load(args.cache)
         self.normalizer = self.cache.normalizer
         # A table of pre-computed caption vectors stands in for the encoder where its weights
-        # cannot travel (core.data pack writes one).
+        # cannot travel (core.tools.data pack writes one).
         self.encoder = (
             text_module.EmbeddingTable.load(args.texts) if args.texts else text_module.get_encoder()
         )
@@ -195,31 +183,17 @@ class Trainer:
             "init": str(self.args.init) if self.args.init else None,
         }
         save_checkpoint(self.out / "last", self.ema, self.normalizer, self.encoder.model_id, meta)
-        tensors = {f"model.{k}": v.detach().cpu().contiguous() for k, v in self.model.state_dict().items()}
-        for i, p in enumerate(self.params):
-            st = self.optim.state.get(p, {})
-            for key in ("exp_avg", "exp_avg_sq"):
-                if key in st:
-                    tensors[f"optim.{i}.{key}"] = st[key].detach().cpu().contiguous()
-        tmp = self._state_path().with_suffix(".tmp")
-        save_file(tensors, str(tmp))
-        tmp.rename(self._state_path())
+        tensors = training_state.model_tensors(self.model)
+        tensors.update(training_state.adam_tensors(self.optim, self.params))
         state = {"step": self.step, "elapsed": self.elapsed, "rng": self.rng.bit_generator.state, **meta}
-        self._state_path().with_suffix(".json").write_text(json.dumps(state, default=str))
+        training_state.save_state(self._state_path(), tensors, state)
 
     def _load_state(self) -> None:
-        state = json.loads(self._state_path().with_suffix(".json").read_text())
-        tensors = load_file(str(self._state_path()))
-        self.model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
+        tensors, state = training_state.load_state(self._state_path())
+        self.model.load_state_dict(training_state.model_state(tensors))
         self.ema.load_state_dict(load_checkpoint(self.out / "last").model.state_dict())
         self.ema.to(self.device)
-        for i, p in enumerate(self.params):
-            if f"optim.{i}.exp_avg" in tensors:
-                self.optim.state[p] = {
-                    "step": torch.tensor(float(state["step"])),
-                    "exp_avg": tensors[f"optim.{i}.exp_avg"].to(self.device),
-                    "exp_avg_sq": tensors[f"optim.{i}.exp_avg_sq"].to(self.device),
-                }
+        training_state.restore_adam(self.optim, self.params, tensors, state["step"], device=self.device)
         self.step, self.resumed_elapsed = state["step"], state["elapsed"]
         self.rng.bit_generator.state = state["rng"]
         print(f"resumed from step {self.step}", flush=True)
@@ -268,7 +242,7 @@ class Trainer:
         a = self.args
         time_share = getattr(self, "elapsed", 0.0) / (a.minutes * 60) if a.minutes else 0.0
         for g in self.optim.param_groups:
-            g["lr"] = lr_at(self.step, a.steps, a.lr, a.warmup, time_share)
+            g["lr"] = training_state.lr_at(self.step, a.steps, a.lr, a.warmup, time_share)
         with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.amp):
             loss, terms = self.model.training_loss(batch, a.stage, self.normalizer)
         lap("losses")
@@ -326,7 +300,7 @@ class Trainer:
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(prog="python -m core.train", description=__doc__)
+    p = argparse.ArgumentParser(prog="python -m core.tools.train", description=__doc__)
     p.add_argument("--stage", type=int, choices=(1, 2, 3), required=True)
     p.add_argument("--cache", type=Path, default=REPO / "cache" / "dataset")
     p.add_argument("--out", type=Path, required=True, help="run folder (checkpoints, train.log)")
@@ -376,7 +350,9 @@ def parse_args(argv=None):
         "--loader-workers", type=int, default=0, help="processes drawing batches ahead (0: in the loop)"
     )
     p.add_argument(
-        "--texts", type=Path, help="caption vectors from `python -m core.data pack` instead of the encoder"
+        "--texts",
+        type=Path,
+        help="caption vectors from `python -m core.tools.data pack` instead of the encoder",
     )
     p.add_argument("--threads", type=int, default=0, help="CPU threads for torch (0 = torch's default)")
     p.add_argument("--resume", action="store_true", help="continue from the run folder's last state")

@@ -1,4 +1,4 @@
-"""``python -m core.bench --train``: training throughput, today's trainer against the code path the
+"""``python -m core.tools.bench --train``: training throughput, today's trainer against the code path the
 committed default was trained with, measured side by side in one run.
 
 For each path it prints samples/s, frames/s, the achieved GFLOP/s of a training step against a
@@ -20,8 +20,8 @@ import numpy as np
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from ..model.blocks import MultiHeadAttention
 from .bench import matmul_peak
-from .model.blocks import MultiHeadAttention
 from .train import Trainer, parse_args
 
 PHASES = ("batch", "text", "forward", "losses", "backward", "optimiser", "EMA")
@@ -95,7 +95,7 @@ def step_flops(trainer: Trainer) -> float:
     a = trainer.args
     trainer.data.max_frames = (a.min_frames + a.max_frames) // 2
     idx = trainer.rng.integers(0, len(trainer.data), a.batch_size)
-    from .data.dataset import collate
+    from ..data.dataset import collate
 
     batch = trainer.with_text(collate([trainer.data[int(i)] for i in idx], trainer.normalizer))
     with FlopCounterMode(display=False) as counter:
@@ -118,7 +118,7 @@ def report(name: str, result: dict, flops_per_frame: float, peak: float) -> floa
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m core.bench --train", description=__doc__)
+    p = argparse.ArgumentParser(prog="python -m core.tools.bench --train", description=__doc__)
     p.add_argument("--steps", type=int, default=12, help="measured steps per path")
     p.add_argument("--warmup", type=int, default=3)
     p.add_argument("--batch-size", type=int, default=16)

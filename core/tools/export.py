@@ -1,4 +1,4 @@
-"""``python -m core.export RUN_CHECKPOINT [--control-from STAGE3]``: make the embedded default.
+"""``python -m core.tools.export RUN_CHECKPOINT [--control-from STAGE3]``: make the embedded default.
 
 Copies a trained checkpoint into core/weights, stored in float16 (half the size; weights are cast
 back to float32 on load). Stage 2 and stage 3 both start from stage 1 and keep its generation
@@ -14,9 +14,9 @@ from pathlib import Path
 
 import torch
 
-from .generate import DEFAULT_NAME, WEIGHTS
-from .model.checkpoint import load_checkpoint, save_checkpoint
-from .model.freemotion import SPATIAL_MODULES
+from ..generate import DEFAULT_NAME, WEIGHTS
+from ..model.checkpoint import load_checkpoint, save_checkpoint
+from ..model.freemotion import SPATIAL_MODULES
 
 
 def merge_control(base, control):
@@ -33,7 +33,7 @@ def merge_control(base, control):
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m core.export", description=__doc__)
+    p = argparse.ArgumentParser(prog="python -m core.tools.export", description=__doc__)
     p.add_argument("checkpoint", type=Path)
     p.add_argument("--control-from", type=Path, help="a stage-3 checkpoint whose control branch to add")
     p.add_argument("--out", type=Path, default=WEIGHTS / DEFAULT_NAME)

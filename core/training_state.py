@@ -1,0 +1,82 @@
+"""What both trainers (the model's, core.tools.train, and the evaluator's, core.eval.training) share:
+the learning-rate schedule and the state ``--resume`` continues from.
+
+A run's state is one ``.safetensors`` file (raw weights under ``<prefix>model.``, AdamW moments
+under ``<prefix>optim.<i>.exp_avg`` / ``exp_avg_sq``) and a ``.json`` beside it (step, elapsed
+time, RNG states and whatever else the trainer records).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import torch
+from safetensors.torch import load_file, save_file
+
+MOMENTS = ("exp_avg", "exp_avg_sq")
+
+
+def lr_at(step: int, total: int, base: float, warmup: int, time_share: float = 0.0) -> float:
+    """Linear warm-up, then a cosine to zero over the steps or over the time budget (``time_share``:
+    the share of it spent), whichever runs out first: a run capped by minutes still anneals, on
+    any machine, whatever its speed."""
+    if step < warmup:
+        return base * (step + 1) / warmup
+    progress = max((step - warmup) / max(1, total - warmup), time_share)
+    return base * 0.5 * (1 + math.cos(math.pi * min(1.0, progress)))
+
+
+def model_tensors(model: torch.nn.Module, prefix: str = "") -> dict[str, torch.Tensor]:
+    """The raw weights of ``model`` under ``<prefix>model.``."""
+    return {f"{prefix}model.{k}": t.detach().cpu().contiguous() for k, t in model.state_dict().items()}
+
+
+def model_state(tensors: dict[str, torch.Tensor], prefix: str = "") -> dict[str, torch.Tensor]:
+    """The state dict stored by :func:`model_tensors` under ``prefix``."""
+    head = f"{prefix}model."
+    return {k[len(head) :]: t for k, t in tensors.items() if k.startswith(head)}
+
+
+def adam_tensors(optim: torch.optim.Optimizer, params, prefix: str = "") -> dict[str, torch.Tensor]:
+    """The AdamW moments of ``params`` (in order) under ``<prefix>optim.<i>.``."""
+    out = {}
+    for i, p in enumerate(params):
+        st = optim.state.get(p, {})
+        for key in MOMENTS:
+            if key in st:
+                out[f"{prefix}optim.{i}.{key}"] = st[key].detach().cpu().contiguous()
+    return out
+
+
+def restore_adam(optim, params, tensors: dict[str, torch.Tensor], step: int, prefix: str = "", device=None):
+    """Put the moments stored by :func:`adam_tensors` back, with AdamW's step count at ``step``."""
+    for i, p in enumerate(params):
+        if f"{prefix}optim.{i}.exp_avg" in tensors:
+            optim.state[p] = {
+                "step": torch.tensor(float(step)),
+                **{key: _on(tensors[f"{prefix}optim.{i}.{key}"], device) for key in MOMENTS},
+            }
+
+
+def _on(t: torch.Tensor, device) -> torch.Tensor:
+    return t if device is None else t.to(device)
+
+
+def save_state(path: Path, tensors: dict[str, torch.Tensor], state: dict) -> None:
+    """Write the tensors to ``path`` (through a temporary file, so a killed run leaves the last
+    complete one) and ``state`` to the ``.json`` beside it."""
+    path = Path(path)
+    tmp = path.with_suffix(".tmp")
+    save_file(tensors, str(tmp))
+    tmp.rename(path)
+    path.with_suffix(".json").write_text(json.dumps(state, default=str))
+
+
+def load_state(path: Path) -> tuple[dict[str, torch.Tensor], dict] | None:
+    """(tensors, state) saved by :func:`save_state`; None where no state was saved."""
+    path = Path(path)
+    if not path.with_suffix(".json").exists():
+        return None
+    return load_file(str(path)), json.loads(path.with_suffix(".json").read_text())
