@@ -9,14 +9,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from eval_inputs import cache_of
 
 from core import generate, motion
 from core.data.dataset import Cache
 from core.eval import control as ce
 from core.eval import metrics
+from core.eval.command import sha256
 from core.eval.network import Evaluator, EvaluatorConfig, Evaluators
 from core.eval.results import Stat, to_json
-from core.eval.runner import Runner, markdown_table, sha256
+from core.eval.runner import Runner, markdown_table
 from core.eval.samples import held_out_clips, held_out_pair, pelvis_path
 from core.model.checkpoint import save_checkpoint
 from core.model.config import ModelConfig
@@ -148,39 +150,13 @@ def _tiny_cache(with_real_pair: bool = True) -> Cache:
     feats = [motion.features_from_positions(_walk(*s)) for s in specs]
     pair_a = motion.features_from_positions(_walk(35, 0.0, 0.01))
     pair_b = motion.features_from_positions(_walk(35, 1.5, 0.02, 1.0))
-    starts = np.cumsum([0] + [len(f) for f in feats + [pair_a]])
-    clips = [
-        {"id": f"c{i}", "start": int(starts[i]), "frames": len(f), "texts": [f"a person walks {i}"]}
-        for i, f in enumerate(feats)
-    ]
-    for c in clips:
-        c["split"] = "test"
-    if with_real_pair:
-        clips.append(
-            {
-                "id": "p0",
-                "start": int(starts[4]),
-                "frames": 35,
-                "partner_start": int(starts[5]),
-                "texts": ["the lead walks"],
-                "partner_texts": ["the follower walks"],
-                "interaction_texts": ["two people walk together"],
-                "split": "test",
-            }
-        )
-    synthetic = [
-        {
-            "a": "c0",
-            "b": "c1",
-            "split": "test",
-            "offset": [1.0, 0.5],
-            "heading": 0.5,
-            "interaction_texts": ["one walks while the other walks"],
-        }
-    ]
-    features = np.concatenate(feats + [pair_a, pair_b]).astype(np.float32)
-    norm = motion.Normalizer(features.mean(0), features.std(0))
-    return Cache(features, norm, {"version": 1, "clips": clips, "synthetic_pairs": synthetic})
+    singles = [(f, [f"a person walks {i}"]) for i, f in enumerate(feats)]
+    synthetic = {
+        "offset": [1.0, 0.5],
+        "heading": 0.5,
+        "interaction_texts": ["one walks while the other walks"],
+    }
+    return cache_of(singles, (pair_a, pair_b), synthetic, with_real_pair, np.float32)
 
 
 def _checkpoint(folder: Path, name: str, branch: bool) -> Path:

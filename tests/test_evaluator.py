@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from eval_inputs import cache_of
 
 from core import layout, motion
 from core.data.dataset import Cache
@@ -275,33 +276,13 @@ def _tiny_cache() -> Cache:
     feats = [motion.features_from_positions(_walk(n, x, v)) for n, x, v in ((40, 0.0, 0.01), (30, 1.0, 0.02))]
     pair_a = motion.features_from_positions(_walk(35, 0.0, 0.01))
     pair_b = motion.features_from_positions(_walk(35, 1.5, 0.01))
-    clips = [
-        {"id": "c0", "start": 0, "frames": 40, "texts": ["a person walks left"], "split": "test"},
-        {"id": "c1", "start": 40, "frames": 30, "texts": ["a person walks"], "split": "test"},
-        {
-            "id": "p0",
-            "start": 70,
-            "frames": 35,
-            "partner_start": 105,
-            "texts": ["the lead walks"],
-            "partner_texts": ["the follower walks"],
-            "interaction_texts": ["two people walk together"],
-            "split": "test",
-        },
-    ]
-    synthetic = [
-        {
-            "a": "c0",
-            "b": "c1",
-            "split": "test",
-            "offset": [1.0, 0.0],
-            "heading": 0.5,
-            "interaction_texts": ["one walks left while the other walks"],
-        }
-    ]
-    features = np.concatenate(feats + [pair_a, pair_b])
-    norm = motion.Normalizer(features.mean(0), features.std(0))
-    return Cache(features, norm, {"version": 1, "clips": clips, "synthetic_pairs": synthetic})
+    singles = [(feats[0], ["a person walks left"]), (feats[1], ["a person walks"])]
+    synthetic = {
+        "offset": [1.0, 0.0],
+        "heading": 0.5,
+        "interaction_texts": ["one walks left while the other walks"],
+    }
+    return cache_of(singles, (pair_a, pair_b), synthetic)
 
 
 def test_single_samples_cover_every_person_with_valid_captions():

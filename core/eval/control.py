@@ -35,6 +35,7 @@ import numpy as np
 from .. import integrity, motion
 from ..provenance import git_commit
 from . import metrics
+from .command import outputs, parse, parser, sha256, shown, start_run
 from .metrics import retrieval_metrics
 from .network import load_evaluators, weight_paths
 from .results import (
@@ -50,19 +51,7 @@ from .results import (
     PairResult,
     aggregate,
 )
-from .runner import (
-    Column,
-    Runner,
-    features_of,
-    markdown_table,
-    outputs,
-    parse,
-    parser,
-    replication_seed,
-    sha256,
-    shown,
-    start_run,
-)
+from .runner import Column, Runner, features_of, markdown_table, replication_seed
 from .samples import (
     MAX_FEATURE_FRAMES,
     MIN_GEN_FRAMES,
@@ -577,6 +566,10 @@ def pair_result(pair: Pair, prs: list[dict], settings: list[str]) -> PairResult:
     )
 
 
+# evaluate_control's options that the command line gives under the same names
+RUN_OPTIONS = ("split", "max_clips", "steps", "seeds", "seed", "guidance", "strength", "batch_size")
+
+
 def run(args, log=None) -> ControlResult:
     """The whole evaluation of ``args`` (core.tools.control_eval's command line)."""
     log, start, cache, generator = start_run(args, log)
@@ -590,21 +583,8 @@ def run(args, log=None) -> ControlResult:
         except (FileNotFoundError, ValueError) as exc:
             info = ControlEvaluatorInfo(f"not available ({exc}); realism columns left out", None)
             log(info.text)
-    result = evaluate_control(
-        generator,
-        cache,
-        evaluators,
-        split=args.split,
-        max_clips=args.max_clips,
-        steps=args.steps,
-        seeds=args.seeds,
-        seed=args.seed,
-        guidance=args.guidance,
-        strength=args.strength,
-        batch_size=args.batch_size,
-        pairs=not args.no_pairs,
-        log=log,
-    )
+    options = {k: getattr(args, k) for k in RUN_OPTIONS}
+    result = evaluate_control(generator, cache, evaluators, pairs=not args.no_pairs, log=log, **options)
     info.reference = result.evaluator.reference
     result.evaluator = info
     result.command = "python -m core.tools.control_eval " + " ".join(args.argv)

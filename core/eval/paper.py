@@ -32,6 +32,7 @@ import numpy as np
 from .. import integrity, motion
 from ..provenance import git_commit
 from . import metrics
+from .command import outputs, parse, parser, sha256, shown, start_run
 from .metrics import physical_metrics, set_metrics
 from .network import load_evaluators, weight_paths
 from .results import (
@@ -43,19 +44,7 @@ from .results import (
     Replication,
     aggregate,
 )
-from .runner import (
-    Column,
-    Runner,
-    features_of,
-    markdown_table,
-    outputs,
-    parse,
-    parser,
-    replication_seed,
-    sha256,
-    shown,
-    start_run,
-)
+from .runner import Column, Runner, features_of, markdown_table, replication_seed
 from .samples import MAX_GEN_FRAMES, MIN_GEN_FRAMES, Sample, SampleSource, select
 
 PROTOCOL_BATCH = metrics.EVAL_BATCH_SIZE  # 96
@@ -113,6 +102,31 @@ class Plan:
 MM_SEED_STEP = 10_007  # generation seeds of MultiModality repeats: clip seed + r * step
 
 
+def real_set(evaluator, src: SampleSource, items: list[int], batch_sizes: list[int], rng):
+    """(samples, FID reference embeddings, caption embeddings, the Real row) of one set: the
+    reference is a first draw of every item (draw A), the set a second draw of ``items`` (draw B:
+    the prompts, lengths and the Real row)."""
+    ref_emb = evaluator.embed_motions([s.motion for s in src.all_items()])
+    chosen = [src.make(i) for i in items]
+    text_emb = evaluator.embed_texts([s.text for s in chosen])
+    row = set_metrics(
+        text_emb, evaluator.embed_motions([s.motion for s in chosen]), ref_emb, batch_sizes, rng
+    )
+    people = [[motion.positions_from_features(s.motion[:, k]) for k in range(src.persons)] for s in chosen]
+    row.update(physical_metrics(people))
+    return chosen, ref_emb, text_emb, row
+
+
+def repeats(runner: Runner, first: np.ndarray, texts, frames: int, seeds, interaction: str, n: int):
+    """MultiModality's generations of one prompt: ``first`` and n-1 more, seeds shifted by
+    MM_SEED_STEP each time."""
+    out = [first]
+    for r in range(1, n):
+        more = runner.scene(texts, frames, [x + MM_SEED_STEP * r for x in seeds], "mm", interaction)
+        out.append(features_of(more))
+    return out
+
+
 def replicate(rep: int, plan: Plan, runner: Runner, args, progress) -> Replication:
     """Every set of one replication: metrics per row, plus embeddings' sample counts."""
     ev, cache = plan.evaluators, plan.cache
@@ -129,14 +143,8 @@ def replicate(rep: int, plan: Plan, runner: Runner, args, progress) -> Replicati
 
     # One person ----------------------------------------------------------------------------------
     src = SampleSource(cache, args.split, 1, seed=seed)
-    reference = src.all_items()  # draw A: the reference statistics of FID
-    ref_emb = ev.single.embed_motions([s.motion for s in reference])
-    chosen = [src.make(i) for i in plan.single_items]  # draw B: prompts, lengths, the Real row
-    real_t = ev.single.embed_texts([s.text for s in chosen])
-    real_m = ev.single.embed_motions([s.motion for s in chosen])
-    rows[REAL_SINGLE] = set_metrics(real_t, real_m, ref_emb, batch_sizes, rng())
-    rows[REAL_SINGLE].update(
-        physical_metrics([[motion.positions_from_features(s.motion[:, 0])] for s in chosen])
+    chosen, ref_emb, real_t, rows[REAL_SINGLE] = real_set(
+        ev.single, src, plan.single_items, batch_sizes, rng()
     )
     counts[REAL_SINGLE] = len(chosen)
     if not args.no_single:
@@ -148,11 +156,9 @@ def replicate(rep: int, plan: Plan, runner: Runner, args, progress) -> Replicati
             gen.append(features_of(joints))
             scenes.append(joints)
             if i < args.mm_prompts:
-                reps = [gen[-1]]
-                for r in range(1, args.mm_repeats):
-                    more_seeds = [seeds[0] + MM_SEED_STEP * r]
-                    more = runner.scene([s.person_texts[0]], gen_frames(s), more_seeds, "mm")
-                    reps.append(features_of(more))
+                reps = repeats(
+                    runner, gen[-1], [s.person_texts[0]], gen_frames(s), seeds, "", args.mm_repeats
+                )
                 mm.append(ev.single.embed_motions(reps))
         gen_m = ev.single.embed_motions(gen)
         mm_emb = np.stack(mm) if mm and args.mm_repeats >= 2 else None
@@ -162,17 +168,7 @@ def replicate(rep: int, plan: Plan, runner: Runner, args, progress) -> Replicati
 
     # Two people ----------------------------------------------------------------------------------
     psrc = SampleSource(cache, args.split, 2, seed=seed + 1)
-    preference = psrc.all_items()
-    pref_emb = ev.pair.embed_motions([s.motion for s in preference])
-    pchosen = [psrc.make(i) for i in plan.pair_items]
-    preal_t = ev.pair.embed_texts([s.text for s in pchosen])
-    preal_m = ev.pair.embed_motions([s.motion for s in pchosen])
-    rows[REAL_PAIR] = set_metrics(preal_t, preal_m, pref_emb, batch_sizes, rng())
-    rows[REAL_PAIR].update(
-        physical_metrics(
-            [[motion.positions_from_features(s.motion[:, k]) for k in range(2)] for s in pchosen]
-        )
-    )
+    pchosen, pref_emb, preal_t, rows[REAL_PAIR] = real_set(ev.pair, psrc, plan.pair_items, batch_sizes, rng())
     counts[REAL_PAIR] = len(pchosen)
     if not args.no_pairs:
         gen, gen_drop, scenes, scenes_drop, mm = [], [], [], [], []
@@ -189,11 +185,8 @@ def replicate(rep: int, plan: Plan, runner: Runner, args, progress) -> Replicati
             gen_drop.append(features_of(drop))
             scenes_drop.append(drop)
             if i < args.mm_prompts and not args.no_pair_mm:
-                reps = [gen[-1]]
-                for r in range(1, args.mm_repeats):
-                    more_seeds = [x + MM_SEED_STEP * r for x in seeds]
-                    more = runner.scene(list(s.person_texts), frames, more_seeds, "mm", s.interaction)
-                    reps.append(features_of(more))
+                texts = list(s.person_texts)
+                reps = repeats(runner, gen[-1], texts, frames, seeds, s.interaction, args.mm_repeats)
                 mm.append(ev.pair.embed_motions(reps))
         gen_m = ev.pair.embed_motions(gen)
         mm_emb = np.stack(mm) if mm and args.mm_repeats >= 2 else None
@@ -311,6 +304,10 @@ def _accuracy_text(card_meta: dict) -> str:
     return "\n".join(lines)
 
 
+# PaperSettings' fields that the command line gives under the same names
+SETTINGS_FROM_ARGS = ("split", "steps", "replications", "max_clips", "mm_prompts", "mm_repeats", "mm_times")
+
+
 def run(args, log=None) -> PaperResult:
     """The whole evaluation of ``args`` (core.tools.evaluate's command line)."""
     log, start, cache, generator = start_run(args, log)
@@ -387,18 +384,12 @@ def run(args, log=None) -> PaperResult:
         evaluator=EvaluatorInfo(shown(ev_weights), sha256(ev_weights), evaluators.metadata.get("steps")),
         data=DataInfo(shown(args.cache), cache.manifest.get("version")),
         settings=PaperSettings(
-            split=args.split,
-            steps=args.steps,
             guidance=guidance,
-            replications=args.replications,
             seeds=[replication_seed(args.seed, r) for r in range(args.replications)],
             batch_sizes=batch_sizes,
-            max_clips=args.max_clips,
-            mm_prompts=args.mm_prompts,
-            mm_repeats=args.mm_repeats,
-            mm_times=args.mm_times,
             three_scenes=args.three_person_scenes,
             three_frames=args.three_person_frames,
+            **{k: getattr(args, k) for k in SETTINGS_FROM_ARGS},
         ),
         counts=counts,
         counts_text=", ".join(f"{k}: {v}" for k, v in counts.items()),

@@ -6,14 +6,14 @@ from __future__ import annotations
 
 import sys
 
-from ..eval import control, runner
+from ..eval import command, control
 
 
 def main(argv=None) -> int:
     args = control.parse_args(argv)
     result = control.run(args)
     report = control.build_report(result)
-    runner.write(result, report, args.out, args.json)
+    command.write(result, report, args.out, args.json)
     print(report)
     print(f"wrote {args.out} and {args.json} in {result.wall_seconds / 60:.1f} min", flush=True)
     return 0

@@ -6,13 +6,13 @@ from __future__ import annotations
 
 import sys
 
-from ..eval import paper, runner
+from ..eval import command, paper
 
 
 def main(argv=None) -> int:
     args = paper.parse_args(argv)
     result = paper.run(args)
-    runner.write(result, paper.build_report(result), args.out, args.json)
+    command.write(result, paper.build_report(result), args.out, args.json)
     print(f"wrote {args.out} and {args.json} in {result.wall_seconds / 60:.1f} min", flush=True)
     return 0
 
