@@ -37,6 +37,7 @@ EXCLUDED_CORE = {
     "tools",
     "eval",
     "data",
+    "training.py",
     "training_state.py",
     "strict_config.py",
     "gestures.py",

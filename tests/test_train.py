@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from core import training_state
+from core import training, training_state
 from core.data import build, sources
 from core.model.checkpoint import load_checkpoint
 from core.tools import train
@@ -98,7 +98,7 @@ def test_two_processes_train_together(cache, tmp_path):
     out = tmp_path / "ddp"
     cmd = [torchrun, "--nproc_per_node", "2", "-m", "core.tools.train", "--stage", "1", "--cache", str(cache)]
     cmd += ["--out", str(out), "--steps", "2", *TINY, *FAST]
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=train.REPO)
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=training.REPO)
     assert done.returncode == 0, done.stderr[-2000:]
     assert load_checkpoint(out / "last.safetensors").metadata["steps"] == 2
 
@@ -122,9 +122,9 @@ def test_stage_one_with_two_frames_a_token_continues_from_a_checkpoint(cache, tm
 
 
 def test_every_caption_is_encoded_before_the_first_step(cache, tmp_path):
-    args = train.parse_args(["--stage", "2", "--cache", str(cache), "--out", str(tmp_path), *TINY, *FAST,
+    args = training.parse_args(["--stage", "2", "--cache", str(cache), "--out", str(tmp_path), *TINY, *FAST,
                              "--init", str(_stage_one(cache, tmp_path / "s1"))])  # fmt: skip
-    trainer = train.Trainer(args)
+    trainer = training.Trainer(args)
     texts = trainer.data.all_texts()
     assert "a person walks beside them" in texts and "two people walk" in texts
     assert all(trainer.encoder.is_cached(t) for t in texts)

@@ -21,8 +21,8 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from ..model.blocks import MultiHeadAttention
+from ..training import Trainer, parse_args
 from .bench import matmul_peak
-from .train import Trainer, parse_args
 
 PHASES = ("batch", "text", "forward", "losses", "backward", "optimiser", "EMA")
 
