@@ -10,12 +10,13 @@ from __future__ import annotations
 
 
 def _classes() -> tuple:
-    from . import operators, preferences, properties, ui
+    from . import crowd, operators, preferences, properties, ui
 
     return (
         *properties.classes,
         *preferences.classes,
         *operators.classes,
+        *crowd.classes,
         *ui.classes,
     )
 

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 CLI_FPS = 30
+FORMATIONS = ("scatter", "grid", "ring", "line", "queue")
 PREVIEW_FRAMES = 4  # tiles of the contact sheet
 PREVIEW_SIZE = (480, 360)  # one tile
 CHARACTER_COLORS = (
@@ -60,6 +61,30 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         default="auto",
         help="the model's float type (auto: bfloat16 where the CPU computes it natively)",
     )
+    parser.add_argument(
+        "--max-conditions",
+        type=int,
+        default=None,
+        help="each character reacts to this many nearest characters before it (0: all)",
+    )
+    crowd = parser.add_argument_group(
+        "crowd", "with --crowd N the --character prompts are handed out in turn"
+    )
+    crowd.add_argument("--crowd", type=int, default=0, metavar="N", help="make a crowd of N characters")
+    crowd.add_argument("--formation", choices=FORMATIONS, default="scatter", help="how the crowd stands")
+    crowd.add_argument(
+        "--area",
+        default="4",
+        metavar="R|WxD",
+        help="the crowd's area: a circle's radius or a rectangle's width x depth, metres (default 4)",
+    )
+    crowd.add_argument("--spacing", type=float, default=1.0, help="least distance between start points (m)")
+    crowd.add_argument(
+        "--facing",
+        choices=("same", "toward", "random"),
+        default="same",
+        help="same: all face the front view; toward: the crowd's centre; random",
+    )
     parser.add_argument("--out", type=Path, required=True, help="the .blend file to write")
     parser.add_argument(
         "--overwrite",
@@ -88,6 +113,13 @@ def check_args(args: argparse.Namespace) -> None:
         raise core_scene.InvalidInput(f"--seed must be 0 or more, not {args.seed}.")
     if args.guidance is not None and not 0.0 <= args.guidance <= 20.0:
         raise core_scene.InvalidInput(f"--guidance must be between 0 and 20, not {args.guidance:g}.")
+    if not 0 <= args.crowd <= 500:
+        raise core_scene.InvalidInput(f"--crowd must be between 0 and 500 people, not {args.crowd}.")
+    if args.max_conditions is not None and not 0 <= args.max_conditions <= 10000:
+        raise core_scene.InvalidInput(f"--max-conditions must be 0 or more, not {args.max_conditions}.")
+    if not (math.isfinite(args.spacing) and 0 <= args.spacing <= 100):
+        raise core_scene.InvalidInput(f"--spacing must be between 0 and 100 m, not {args.spacing:g}.")
+    area_size(args.area)
     if args.out.suffix.lower() != ".blend":
         raise core_scene.InvalidInput(f"--out must name a .blend file, not {args.out}.")
     if args.checkpoint is not None:
@@ -108,21 +140,56 @@ def check_args(args: argparse.Namespace) -> None:
             )
 
 
-def fill_scene(scene, args: argparse.Namespace) -> None:
-    """The panel's properties, set as a user would set them."""
-    settings = scene.freemotion
+def area_size(text: str) -> tuple[float, ...]:
+    """``R`` (a circle's radius) or ``WxD`` (a rectangle), metres."""
+    from ._core import scene as core_scene
+
+    try:
+        size = tuple(float(v) for v in text.lower().split("x"))
+    except ValueError:
+        size = ()
+    if len(size) not in (1, 2) or not all(math.isfinite(v) and 0.1 <= v <= 1000 for v in size):
+        raise core_scene.InvalidInput(
+            f"--area must be a radius (for example 4) or width x depth (for example 8x6) of 0.1-1000 m, "
+            f"not {text!r}."
+        )
+    return size
+
+
+def fill_scene(context, args: argparse.Namespace) -> None:
+    """The panel's properties, set as a user would set them (Add Crowd's included)."""
+    settings = context.scene.freemotion
     settings.characters.clear()
-    for k, prompt in enumerate(args.character):
-        item = settings.characters.add()
-        item.name = f"Character {k + 1}"
-        item.prompt = prompt
-        item.seconds = args.seconds
-        item.start_frame = 1
-        item.seed = args.seed + k
+    if args.crowd:
+        from .crowd import add_crowd
+
+        crowd = settings.crowd
+        crowd.count = args.crowd
+        crowd.prompts = "; ".join(args.character)
+        crowd.seconds = args.seconds
+        crowd.formation = args.formation.upper()
+        size = area_size(args.area)
+        crowd.region = "CIRCLE" if len(size) == 1 else "RECTANGLE"
+        crowd.radius = size[0]
+        crowd.width, crowd.depth = size if len(size) == 2 else (size[0] * 2, size[0] * 2)
+        crowd.spacing = args.spacing
+        crowd.facing = args.facing.upper()
+        crowd.seed = args.seed
+        add_crowd(context, crowd)
+    else:
+        for k, prompt in enumerate(args.character):
+            item = settings.characters.add()
+            item.name = f"Character {k + 1}"
+            item.prompt = prompt
+            item.seconds = args.seconds
+            item.start_frame = 1
+            item.seed = args.seed + k
     settings.interaction = args.interaction
     settings.sampler.steps = args.steps
     if args.guidance is not None:
         settings.sampler.guidance_scale = args.guidance
+    if args.max_conditions is not None:
+        settings.sampler.max_conditions = args.max_conditions
 
 
 def _progress(person: int, count: int, step: int, steps: int) -> None:
@@ -309,7 +376,7 @@ def generate(args: argparse.Namespace) -> dict:
     check_args(args)
     scene = bpy.context.scene
     scene.render.fps, scene.render.fps_base = CLI_FPS, 1.0
-    fill_scene(scene, args)
+    fill_scene(bpy.context, args)
     plan = generation.build_plan(scene)
     plan.request.settings.precision = args.precision
     generation.check_request(plan, args.checkpoint)

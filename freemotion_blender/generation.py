@@ -117,6 +117,10 @@ def build_plan(scene) -> Plan:
     settings = scene.freemotion
     if len(settings.characters) == 0:
         raise InvalidInput("Add at least one character (the + button in the FreeMotion panel).")
+    # World matrices of objects a script has just made or moved are stale until the view layer
+    # is updated; placements and paths are read from them.
+    for view_layer in scene.view_layers:
+        view_layer.update()
     people: list[core_scene.PersonSpec] = []
     characters: list[CharacterPlan] = []
     used_targets: dict[str, str] = {}
@@ -181,6 +185,7 @@ def build_plan(scene) -> Plan:
             guidance_scale=sampler.guidance_scale,
             control_strength=sampler.control_strength,
             min_distance=sampler.min_distance,
+            max_conditions=sampler.max_conditions,
             face_path=sampler.face_path,
             plant_feet=sampler.plant_feet,
             precision=preferences.precision(),

@@ -11,17 +11,23 @@ import bpy
 from bpy.props import (
     BoolProperty,
     CollectionProperty,
+    EnumProperty,
     FloatProperty,
     IntProperty,
     PointerProperty,
     StringProperty,
 )
 
+from ._core import load
 from ._core import scene as core_scene
+
+core_crowd = load("crowd")
 
 SEED_MAX = 2**31 - 1
 SAMPLER_DEFAULTS = core_scene.SamplerSettings()  # core's defaults are the add-on's defaults
 FRAME_LIMIT = 1048574  # Blender's MAXFRAME
+MAX_CROWD = 500
+DEFAULT_PROMPTS = "a person walks forward; a person stands and talks; a person waves with the right hand"
 
 
 def _is_armature(_self, obj) -> bool:
@@ -187,6 +193,20 @@ SAMPLER_SETTINGS = {
             subtype="DISTANCE",
         ),
     ),
+    "max_conditions": (
+        IntProperty,
+        dict(
+            name="React To Nearest",
+            description=(
+                "How many of the characters above it each character reacts to: the nearest ones; "
+                "0 reacts to all (slower for crowds; personal space keeps everyone apart either way)"
+            ),
+            default=SAMPLER_DEFAULTS.max_conditions,
+            min=0,
+            max=10000,
+            soft_max=16,
+        ),
+    ),
     "face_path": (
         BoolProperty,
         dict(
@@ -224,6 +244,138 @@ class FREEMOTION_PG_sampler(bpy.types.PropertyGroup):
     __annotations__ = sampler_properties()
 
 
+def _is_mesh(_self, obj) -> bool:
+    return obj.type == "MESH"
+
+
+def _items(names: tuple[str, ...], descriptions: dict[str, str]) -> list[tuple[str, str, str]]:
+    return [(n.upper(), n.capitalize(), descriptions[n]) for n in names]
+
+
+class FREEMOTION_PG_crowd(bpy.types.PropertyGroup):
+    """How Add Crowd lays out its characters (kept with the scene for the next crowd)."""
+
+    count: IntProperty(
+        name="People", description="How many characters the crowd adds", default=8, min=1, max=MAX_CROWD
+    )
+    prompts: StringProperty(
+        name="Prompts",
+        description="What the crowd does: prompts separated by semicolons, handed out to the characters",
+        default=DEFAULT_PROMPTS,
+    )
+    prompt_order: EnumProperty(
+        name="Prompt Order",
+        description="How the prompts are handed out",
+        items=[
+            ("CYCLE", "Cycle", "Character k gets prompt k, starting over after the last"),
+            ("RANDOM", "Random", "Each character draws a prompt at random (the seed decides)"),
+        ],
+        default="CYCLE",
+    )
+    interaction: StringProperty(
+        name="Interaction",
+        description="Optional prompt shared by everyone; when given it replaces the scene's Interaction",
+        default="",
+    )
+    seconds: FloatProperty(
+        name="Length",
+        description="Length of every crowd character's motion",
+        default=4.0,
+        min=core_scene.MIN_SECONDS,
+        max=core_scene.MAX_SECONDS,
+        subtype="TIME_ABSOLUTE",
+        unit="TIME_ABSOLUTE",
+    )
+    formation: EnumProperty(
+        name="Formation",
+        description="How the crowd stands",
+        items=_items(
+            core_crowd.FORMATIONS,
+            {
+                "scatter": "At random in the area, at least Spacing apart",
+                "grid": "Rows and columns, Spacing apart",
+                "ring": "A circle around the 3D cursor",
+                "line": "Side by side, across the facing direction",
+                "queue": "One behind another, along the facing direction",
+            },
+        ),
+        default="SCATTER",
+    )
+    region: EnumProperty(
+        name="Area",
+        description="The area a scattered crowd fills, centred on the 3D cursor",
+        items=[
+            ("CIRCLE", "Circle", "A disc of the given radius"),
+            ("RECTANGLE", "Rectangle", "A rectangle of the given width (X) and depth (Y)"),
+        ],
+        default="CIRCLE",
+    )
+    radius: FloatProperty(
+        name="Radius",
+        description="Radius of the circle",
+        default=4.0,
+        min=0.1,
+        max=1000.0,
+        subtype="DISTANCE",
+    )
+    width: FloatProperty(
+        name="Width",
+        description="Width (X) of the rectangle",
+        default=8.0,
+        min=0.1,
+        max=1000.0,
+        subtype="DISTANCE",
+    )
+    depth: FloatProperty(
+        name="Depth",
+        description="Depth (Y) of the rectangle",
+        default=6.0,
+        min=0.1,
+        max=1000.0,
+        subtype="DISTANCE",
+    )
+    spacing: FloatProperty(
+        name="Spacing",
+        description="Least distance between two characters' start points",
+        default=1.0,
+        min=0.0,
+        max=100.0,
+        subtype="DISTANCE",
+    )
+    surface: PointerProperty(
+        name="Stand On",
+        description="Optional mesh whose upward faces the crowd stands on (instead of the area)",
+        type=bpy.types.Object,
+        poll=_is_mesh,
+    )
+    facing: EnumProperty(
+        name="Facing",
+        description="Which way the characters face at their start",
+        items=[
+            ("SAME", "Same", "All the same way: the Heading"),
+            ("TOWARD", "Toward", "Toward the Look At object (or the 3D cursor)"),
+            ("RANDOM", "Random", "Each a random way (the seed decides)"),
+        ],
+        default="SAME",
+    )
+    heading: FloatProperty(
+        name="Heading",
+        description="Direction the crowd faces, about Z (0: -Y, toward the front view)",
+        default=0.0,
+        subtype="ANGLE",
+    )
+    look_at: PointerProperty(
+        name="Look At", description="Object a crowd facing Toward looks at", type=bpy.types.Object
+    )
+    seed: IntProperty(
+        name="Seed",
+        description="Seed of the layout and prompt draw; character k's motion seed is this plus k",
+        default=0,
+        min=0,
+        max=2**31 - 1 - MAX_CROWD,
+    )
+
+
 class FREEMOTION_PG_scene(bpy.types.PropertyGroup):
     """Everything the FreeMotion panel edits for one scene."""
 
@@ -245,6 +397,9 @@ class FREEMOTION_PG_scene(bpy.types.PropertyGroup):
     )
     sampler: PointerProperty(
         type=FREEMOTION_PG_sampler, name="Sampler", description="Diffusion sampler settings of this scene"
+    )
+    crowd: PointerProperty(
+        type=FREEMOTION_PG_crowd, name="Crowd", description="How Add Crowd lays out its characters"
     )
     replace_last_take: BoolProperty(
         name="Replace Last Take",
@@ -278,6 +433,7 @@ class FREEMOTION_PG_status(bpy.types.PropertyGroup):
 classes = (
     FREEMOTION_PG_character,
     FREEMOTION_PG_sampler,
+    FREEMOTION_PG_crowd,
     FREEMOTION_PG_scene,
     FREEMOTION_PG_status,
 )

@@ -17,7 +17,7 @@ def _settings(context):
     return context.scene.freemotion
 
 
-def _unique_name(characters, base: str, skip=None) -> str:
+def unique_name(characters, base: str, skip=None) -> str:
     """``base``, or ``base.001``, ``base.002`` … as Blender names copies, unique in the list."""
     names = {c.name for c in characters if c != skip}
     name, k = base, 0
@@ -39,7 +39,7 @@ class FREEMOTION_OT_character_add(bpy.types.Operator):
         if not settings.characters:
             preferences.copy_sampler_defaults(settings.sampler, context)
         item = settings.characters.add()
-        item.name = _unique_name(settings.characters, f"Character {len(settings.characters)}", skip=item)
+        item.name = unique_name(settings.characters, f"Character {len(settings.characters)}", skip=item)
         item.seed = len(settings.characters) - 1  # a different take for each new character
         settings.active_index = len(settings.characters) - 1
         return {"FINISHED"}
@@ -122,7 +122,7 @@ class FREEMOTION_OT_character_duplicate(bpy.types.Operator):
             )
         }
         item = settings.characters.add()
-        item.name = _unique_name(settings.characters, source.name, skip=item)
+        item.name = unique_name(settings.characters, source.name, skip=item)
         for name, value in values.items():
             setattr(item, name, value)
         new_index = len(settings.characters) - 1
@@ -225,6 +225,47 @@ class FREEMOTION_PT_main(bpy.types.Panel):
         row.operator(FREEMOTION_OT_remove_unused_actions.bl_idname, icon="TRASH")
 
 
+class FREEMOTION_PT_crowd(bpy.types.Panel):
+    bl_label = "Crowd"
+    bl_idname = "FREEMOTION_PT_crowd"
+    bl_parent_id = "FREEMOTION_PT_main"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "FreeMotion"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        crowd = _settings(context).crowd
+        col = layout.column()
+        col.prop(crowd, "count")
+        col.prop(crowd, "prompts")
+        col.prop(crowd, "prompt_order")
+        col.prop(crowd, "interaction")
+        col.prop(crowd, "seconds")
+        col = layout.column()
+        col.prop(crowd, "surface")
+        col.prop(crowd, "formation")
+        if crowd.surface is None and crowd.formation in {"SCATTER", "GRID", "RING"}:
+            col.prop(crowd, "region")
+            if crowd.region == "CIRCLE":
+                col.prop(crowd, "radius")
+            else:
+                col.prop(crowd, "width")
+                col.prop(crowd, "depth")
+        col.prop(crowd, "spacing")
+        col = layout.column()
+        col.prop(crowd, "facing")
+        if crowd.facing == "SAME":
+            col.prop(crowd, "heading")
+        elif crowd.facing == "TOWARD":
+            col.prop(crowd, "look_at")
+        col.prop(crowd, "seed")
+        layout.operator("freemotion.crowd_add", icon="COMMUNITY")
+
+
 class FREEMOTION_PT_sampler(bpy.types.Panel):
     bl_label = "Sampler"
     bl_idname = "FREEMOTION_PT_sampler"
@@ -253,5 +294,6 @@ classes = (
     FREEMOTION_OT_sampler_defaults,
     FREEMOTION_UL_characters,
     FREEMOTION_PT_main,
+    FREEMOTION_PT_crowd,
     FREEMOTION_PT_sampler,
 )
