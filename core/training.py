@@ -350,11 +350,7 @@ def parse_args(argv=None):
     p.add_argument(
         "--loader-workers", type=int, default=0, help="processes drawing batches ahead (0: in the loop)"
     )
-    p.add_argument(
-        "--texts",
-        type=Path,
-        help="caption vectors from `python -m core.tools.data pack` instead of the encoder",
-    )
+    p.add_argument("--texts", type=Path, help="caption vectors (core.tools.data pack) instead of the encoder")
     p.add_argument("--threads", type=int, default=0, help="CPU threads for torch (0 = torch's default)")
     p.add_argument("--resume", action="store_true", help="continue from the run folder's last state")
     p.add_argument(
