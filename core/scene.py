@@ -73,7 +73,7 @@ class SamplerSettings:
     min_distance: float = 0.5  # metres kept between people's pelvises on the ground; 0: off
     # How many earlier people each person is conditioned on: the nearest (core.conditioning);
     # 0: everyone. Personal space keeps everyone apart either way.
-    max_conditions: int = 0
+    max_conditions: int = 4
     precision: str = "auto"  # the denoiser's float type: auto, float32 or bfloat16 (core.model.precision)
     # Positions made to agree with the predicted velocities on the last step (core.motion.reconcile):
     # no one-frame jumps where the network's tokens meet.

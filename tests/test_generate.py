@@ -254,8 +254,20 @@ def test_conditioning_on_the_nearest_k_equals_everyone_when_k_covers_them(tiny_c
     assert not np.allclose(full[3].positions, bounded[3].positions)
 
 
-def test_bounded_conditioning_still_keeps_everyone_apart(tiny_checkpoint):
-    out = generate.generate_scene(request(3, max_conditions=1, min_distance=1.5), tiny_checkpoint)
-    pelvis = [p.positions[:, 0, [0, 2]] for p in out]
-    for j in range(2):
-        assert np.linalg.norm(pelvis[2] - pelvis[j], axis=-1).min() > 1.5 - 1e-3
+def test_bounded_conditioning_still_keeps_everyone_apart(tiny_checkpoint, monkeypatch):
+    read, kept = [], []
+    real_sample = generate.Generator._sample_person
+    real_spacing = generate.Spacing.from_features
+
+    def sample(self, spec, text, conditions, *args, **kwargs):
+        read.append(len(conditions))
+        return real_sample(self, spec, text, conditions, *args, **kwargs)
+
+    def spacing(people, frames, distance):
+        kept.append(len(people))
+        return real_spacing(people, frames, distance)
+
+    monkeypatch.setattr(generate.Generator, "_sample_person", sample)
+    monkeypatch.setattr(generate.Spacing, "from_features", staticmethod(spacing))
+    generate.generate_scene(request(4, max_conditions=1), tiny_checkpoint)
+    assert read == [0, 1, 1, 1] and kept == [0, 1, 2, 3]

@@ -210,14 +210,6 @@ def spacing_step(
     direction = torch.where(r > 1e-6, v / r.clamp(min=1e-6), torch.tensor([1.0, 0.0]))
     depth = (spacing.distance - r).clamp(min=0) * (spacing.valid & free[None])[..., None]  # [P, T, 1]
     push = (depth * direction).sum(0)
-    # Pushes from people on opposite sides cancel: a pelvis squeezed between two others sits on a
-    # saddle of the penalty, where its gradient vanishes. There it also slides sideways, out of the
-    # squeeze, by what the cancelled pushes would have moved it (nothing for a single neighbour).
-    stuck = (depth.sum(0) - push.norm(dim=-1, keepdim=True)).clamp(min=0)  # [T, 1]
-    deepest = direction.gather(0, depth.argmax(0, keepdim=True).expand(1, -1, 2))[0]  # [T, 2]
-    side = torch.stack([-deepest[:, 1], deepest[:, 0]], -1)
-    side = torch.where((push * side).sum(-1, keepdim=True) < 0, -side, side)
-    push = push + stuck * side
     if blur is not None:
         # Each pushed frame carries its neighbours along in a smooth bump; where many neighbouring
         # frames are pushed, their bumps are averaged rather than summed.
