@@ -9,6 +9,7 @@ import torch
 
 from core import integrity, layout, motion
 from core.model.control import (
+    SPACING_SMOOTHING,
     ControlSignal,
     Spacing,
     body_heading,
@@ -119,7 +120,7 @@ def test_a_personal_space_push_is_a_smooth_drift():
     free = torch.ones(T, dtype=torch.bool)
     out = x0
     for _ in range(60):
-        out = spacing_step(out, spacing, mean, std, 0.25, free, bumps(T))
+        out = spacing_step(out, spacing, mean, std, 0.25, free, bumps(T, SPACING_SMOOTHING))
     pelvis = out[:, layout.POSITIONS].view(T, 22, 3)[:, 0, [0, 2]].numpy()
     gap = np.linalg.norm(pelvis - spacing.others[0].numpy(), axis=-1)
     assert gap[45:].min() > 0.49  # kept apart

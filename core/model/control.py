@@ -23,7 +23,7 @@ from .. import layout
 SPACING_FROM = 0.2  # the share of the DDIM steps, the last ones, in which people are kept apart
 FACE_FROM, FACE_FULL = 0.3, 0.7  # m/s of path speed: facing free below, following the path above
 FACE_SMOOTHING = 8.0  # frames (σ) over which the facing correction is spread
-SPACING_SMOOTHING = 8.0  # frames (σ) over which a personal-space push is spread
+SPACING_SMOOTHING = 16.0  # frames (σ) over which a personal-space push is spread
 RATE = 0.25  # step size of one guidance iteration (path steps scale it by the control strength)
 
 
@@ -180,7 +180,7 @@ class Spacing:
         return cls(others, valid, float(distance))
 
 
-def bumps(frames: int, sigma: float = SPACING_SMOOTHING) -> torch.Tensor:
+def bumps(frames: int, sigma: float) -> torch.Tensor:
     """[T, T] Gaussian bumps over frames, 1 on the diagonal."""
     t = torch.arange(frames, dtype=torch.float32)
     return torch.exp(-0.5 * ((t[:, None] - t[None]) / sigma) ** 2)
@@ -255,7 +255,7 @@ def explicit_guidance(
     free = blur = None
     if spacing is not None:  # the frames spacing may move: those the path leaves free
         free = ~signal.mask if steer else torch.ones(spacing.others.shape[1], dtype=torch.bool)
-        blur = bumps(len(free))
+        blur = bumps(len(free), SPACING_SMOOTHING)
 
     def hook(x0: torch.Tensor, step: int, t: int) -> torch.Tensor:
         keep_apart = spacing is not None and step >= spacing_from

@@ -5,12 +5,17 @@ person k against person 1, the same scene in float32 (where the chosen precision
 the ratio against a naive baseline (float32, two guidance passes per step, no inference mode) run
 on the same inputs; then the sampler's achieved GFLOP/s against a matmul peak measured here in the
 same float type. Numbers are for this machine at this moment: compare ratios, not seconds.
-``--train`` measures training instead (``core.tools.bench_train``).
+``--train`` measures training instead (``core.tools.bench_train``). ``--crowd`` measures crowds of
+8, 16 and 32 people x 4 s laid out as Add Crowd does (scattered 1 m apart): total and per-person
+cost, the last four people's cost against persons 2-5 (bounded conditioning keeps it flat), and the
+process's peak memory; ``--everyone`` adds the same crowds conditioned on everyone before them.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import resource
 import sys
 import time
 
@@ -18,9 +23,10 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from .. import layout
+from ..crowd import CrowdLayout, facings, positions
 from ..generate import Generator, default_checkpoint
 from ..model.precision import PRECISIONS, resolve
-from ..scene import PersonSpec, SamplerSettings, SceneRequest
+from ..scene import PersonSpec, Placement, SamplerSettings, SceneRequest
 
 PROMPTS = (
     "a person waves with the right hand",
@@ -49,6 +55,36 @@ def run_scene(gen: Generator, people: int, seconds: float, steps: int, precision
         "two people meet",
         SamplerSettings(steps=steps, seed=0, precision=precision),
     )
+    return per_person_seconds(gen, request)
+
+
+CROWD_PROMPTS = (
+    "a person walks forward",
+    "a person waves with the right hand",
+    "a person stands and talks",
+    "a person jogs in place",
+)
+
+
+def crowd_request(people: int, seconds: float, steps: int, max_conditions: int) -> SceneRequest:
+    """A crowd scattered 1 m apart over a disc that holds it at a third of its densest packing."""
+    lay = CrowdLayout(people, "scatter", "circle", (math.sqrt(people) * 0.9,) * 2, spacing=1.0, seed=0)
+    ground = positions(lay)
+    faces = facings(ground, lay)
+    frames = int(seconds * layout.FPS)
+    specs = [
+        PersonSpec(
+            CROWD_PROMPTS[k % len(CROWD_PROMPTS)],
+            frames,
+            placement=Placement(float(x), float(z), math.atan2(float(fx), float(fz))),
+        )
+        for k, ((x, z), (fx, fz)) in enumerate(zip(ground, faces, strict=True))
+    ]
+    settings = SamplerSettings(steps=steps, seed=0, max_conditions=max_conditions)
+    return SceneRequest(specs, "", settings)
+
+
+def per_person_seconds(gen: Generator, request: SceneRequest) -> list[float]:
     marks = [time.perf_counter()]
 
     def progress(k, n, step, total):
@@ -57,6 +93,27 @@ def run_scene(gen: Generator, people: int, seconds: float, steps: int, precision
 
     gen.generate(request, progress)
     return [b - a for a, b in zip(marks[:-1], marks[1:], strict=True)]
+
+
+def crowd_bench(gen: Generator, sizes: list[int], steps: int, everyone: bool) -> None:
+    default = SamplerSettings().max_conditions
+    modes = [default] + ([0] if everyone else [])
+    print(
+        f"\n{'people':>6} {'reacts to':>10} {'total s':>8} {'per person s':>13} {'2-5 s':>7} "
+        f"{'last 4 s':>9} {'last/2-5':>9} {'peak MiB':>9}"
+    )
+    for n in sizes:
+        for k in modes:
+            cost = per_person_seconds(gen, crowd_request(n, 4.0, steps, k))
+            early = sum(cost[1:5]) / len(cost[1:5])
+            late = sum(cost[-4:]) / 4
+            peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+            label = f"nearest {k}" if k else "everyone"
+            print(
+                f"{n:>6} {label:>10} {sum(cost):>8.1f} {sum(cost) / n:>13.2f} {early:>7.2f} {late:>9.2f} "
+                f"{late / early:>8.2f}x {peak:>9.0f}"
+            )
+    print(f"goals: last/2-5 <= 1.3; 32 people x 4 s at {steps} steps <= 90 s on a 2-core CPU")
 
 
 def denoiser_flops(gen: Generator, frames: int, conditions: int) -> float:
@@ -83,6 +140,8 @@ def main(argv=None) -> int:
     p.add_argument(
         "--train", action="store_true", help="training throughput instead (see core.tools.bench_train)"
     )
+    p.add_argument("--crowd", action="store_true", help="crowds of 8, 16 and 32 people instead")
+    p.add_argument("--everyone", action="store_true", help="with --crowd: also condition on everyone")
     p.add_argument("--checkpoint", default=str(default_checkpoint()))
     p.add_argument("--seconds", type=float, default=10.0)
     p.add_argument("--steps", type=int, default=50)
@@ -102,6 +161,9 @@ def main(argv=None) -> int:
     )
     for precision in {args.precision, "float32"}:
         run_scene(gen, 1, 1.0, 2, precision)  # warm up: text encoder, allocator, the model's copy
+    if args.crowd:
+        crowd_bench(gen, [8, 16, 32] if args.people == [1, 2, 4] else args.people, args.steps, args.everyone)
+        return 0
     frames = int(args.seconds * layout.FPS)
     print(
         f"\n{'people':>6} {'total s':>8} {'per person s':>13} {'float32 s':>10} {'baseline s':>11} "
