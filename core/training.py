@@ -23,7 +23,8 @@ import torch
 
 from . import text as text_module
 from . import training_state
-from .data.dataset import Cache, PairMotionDataset, SingleMotionDataset, collate
+from .data.cache import Cache
+from .data.dataset import PairMotionDataset, SingleMotionDataset, collate
 from .data.hints import HintMotionDataset
 from .model.checkpoint import load_checkpoint, save_checkpoint
 from .model.config import ModelConfig
@@ -177,8 +178,8 @@ class Trainer:
             "steps": self.step,
             "batch_size": self.args.batch_size,
             "git_commit": git_commit(),
-            "data": {"cache": _relative(self.args.cache), "licences": self.cache.manifest["licences"]},
-            "data_statistics": self.cache.manifest["statistics"],
+            "data": {"cache": _relative(self.args.cache), "licences": self.cache.manifest.licences},
+            "data_statistics": self.cache.manifest.statistics,
             "train_seconds": round(self.elapsed, 1),
             "init": str(self.args.init) if self.args.init else None,
         }

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from core import motion
-from core.data.dataset import Cache
+from core.data.cache import Cache, Manifest
 
 PAIR_TEXTS = {
     "texts": ["the lead walks"],
@@ -41,4 +41,4 @@ def cache_of(singles, pair, synthetic: dict, real_pair: bool = True, dtype=None)
         "clips": clips,
         "synthetic_pairs": [{"a": "c0", "b": "c1", "split": "test", **synthetic}],
     }
-    return Cache(features, norm, manifest)
+    return Cache(features, norm, Manifest.from_json(manifest))

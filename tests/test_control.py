@@ -9,7 +9,8 @@ import pytest
 import torch
 
 from core import generate, layout, motion
-from core.data.dataset import Cache, collate
+from core.data.cache import Cache, Manifest
+from core.data.dataset import collate
 from core.data.hints import HintMotionDataset, random_hint_mask
 from core.model import FreeMotion, ModelConfig, load_checkpoint, save_checkpoint
 from core.model.config import LATER_FIELDS
@@ -307,7 +308,7 @@ def walk_cache(frames: int = 40) -> Cache:
     root = np.stack([np.zeros(frames + 1), np.full(frames + 1, 0.95), np.linspace(0, 1.5, frames + 1)], -1)
     feats = motion.features_from_positions(motion.forward_kinematics(rot, root, REST_OFFSETS))
     manifest = {"clips": [{"id": "walk", "split": "train", "start": 0, "frames": frames, "texts": ["walks"]}]}
-    return Cache(feats, motion.Normalizer(feats.mean(0), feats.std(0) + 0.1), manifest)
+    return Cache(feats, motion.Normalizer(feats.mean(0), feats.std(0) + 0.1), Manifest.from_json(manifest))
 
 
 def test_hint_dataset_samples_and_collate():

@@ -12,7 +12,7 @@ import torch
 from eval_inputs import cache_of
 
 from core import generate, motion
-from core.data.dataset import Cache
+from core.data.cache import Cache
 from core.eval import control as ce
 from core.eval import metrics
 from core.eval.command import sha256

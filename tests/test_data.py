@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -9,7 +10,9 @@ import pytest
 
 from core import bvh, layout, motion
 from core.data import build, dataset, sources
+from core.data.cache import Cache, ClipEntry, Manifest
 from core.rotations import axis_angle_to_matrix
+from tests.conftest import REPO
 
 
 def write_walk(path, frames=120, fps=60.0, seed=0, heading=0.0):
@@ -48,28 +51,49 @@ def user_cache(tmp_path_factory):
 
 def test_cache_holds_every_clip_resampled_by_time(user_cache):
     out, manifest, raws = user_cache
-    assert len(manifest["clips"]) == len(raws)
-    cache = dataset.Cache.load(out)
-    walk = next(c for c in manifest["clips"] if c["id"] == "user_walk_0")
+    assert len(manifest.clips) == len(raws)
+    cache = Cache.load(out)
+    walk = next(c for c in manifest.clips if c.id == "user_walk_0")
     # 120 frames at 60 fps = 2 s -> 60 frames at 30 fps -> 59 feature rows.
-    assert walk["frames"] == 59
-    assert walk["texts"] == ["a person walks forward", "someone walks ahead"]
+    assert walk.frames == 59
+    assert walk.texts == ["a person walks forward", "someone walks ahead"]
     assert cache.features.shape[1] == layout.FEATURE_DIM
     assert cache.normalizer.mean.shape == (layout.FEATURE_DIM,)
-    assert {c["split"] for c in manifest["clips"]} <= {"train", "val", "test"}
+    assert {c.split for c in manifest.clips} <= {"train", "val", "test"}
     assert json.loads((out / "manifest.json").read_text())["licences"] == ["test fixture"]
 
 
 def test_clips_are_canonical_walks_in_metres(user_cache):
     out, manifest, _ = user_cache
-    cache = dataset.Cache.load(out)
-    for c in manifest["clips"]:
+    cache = Cache.load(out)
+    for c in manifest.clips:
         pos = motion.positions_from_features(cache.clip(c))
         assert np.allclose(pos[0, 0, [0, 2]], 0, atol=1e-5)
         assert np.allclose(motion.facing(pos[0]), [0, 0, 1], atol=1e-5)
         assert abs(pos[..., 1].min()) < 1e-5
         travelled = np.linalg.norm(pos[-1, 0, [0, 2]] - pos[0, 0, [0, 2]])
         assert 2.0 < travelled < 2.5  # 1.2 m/s for ~1.97 s
+
+
+def test_the_typed_manifest_reads_and_writes_the_json_exactly(user_cache):
+    out, _, _ = user_cache
+    written = json.loads((out / "manifest.json").read_text())
+    assert Manifest.from_json(written).to_json() == written
+    assert list(Manifest.from_json(written).to_json()["clips"][0]) == list(written["clips"][0])
+    pair = next(c for c in written["clips"] if "partner_start" in c)
+    assert ClipEntry.from_json(pair).is_pair and not ClipEntry.from_json(written["clips"][0]).is_pair
+    with pytest.raises(ValueError, match=r"unknown \['partner'\]"):
+        ClipEntry.from_json({**pair, "partner": 3})
+    with pytest.raises(ValueError, match=r"missing \['frames'\]"):
+        ClipEntry.from_json({k: v for k, v in pair.items() if k != "frames"})
+
+
+def test_the_committed_cache_manifest_reads_back_unchanged():
+    path = REPO / "cache" / "dataset" / "manifest.json"
+    if not path.exists():
+        pytest.skip("no dataset cache (python -m core.tools.data build)")
+    written = json.loads(path.read_text())
+    assert json.dumps(Manifest.from_json(written).to_json()) == json.dumps(written)
 
 
 def test_build_resumes_from_its_parts(user_cache, tmp_path):
@@ -80,19 +104,22 @@ def test_build_resumes_from_its_parts(user_cache, tmp_path):
 
 
 def test_splits_are_deterministic_and_stratified():
-    clips = [{"id": f"clip_{i}", "source": "a"} for i in range(40)] + [{"id": "x", "source": "b"}]
+    def entry(clip_id: str, source: str) -> ClipEntry:
+        return ClipEntry(id=clip_id, source=source, start=0, frames=1, texts=[])
+
+    clips = [entry(f"clip_{i}", "a") for i in range(40)] + [entry("x", "b")]
     build.assign_splits(clips)
-    again = [dict(c) for c in clips]
+    again = [dataclasses.replace(c) for c in clips]
     build.assign_splits(again)
-    assert [c["split"] for c in clips] == [c["split"] for c in again]
-    a = [c["split"] for c in clips if c["source"] == "a"]
+    assert [c.split for c in clips] == [c.split for c in again]
+    a = [c.split for c in clips if c.source == "a"]
     assert a.count("test") == 2 and a.count("val") == 2
-    assert clips[-1]["split"] == "train"
+    assert clips[-1].split == "train"
 
 
 def test_single_samples_are_recanonicalised_crops(user_cache):
     out, _, _ = user_cache
-    cache = dataset.Cache.load(out)
+    cache = Cache.load(out)
     data = dataset.SingleMotionDataset(cache, "train", max_frames=30, seed=1)
     for i in range(len(data)):
         s = data[i]
@@ -106,11 +133,11 @@ def test_single_samples_are_recanonicalised_crops(user_cache):
 
 def test_pair_samples_keep_the_real_distance(user_cache):
     out, _, _ = user_cache
-    cache = dataset.Cache.load(out)
-    entry = next(c for c in cache.manifest["clips"] if "partner_start" in c)
-    entry["split"] = "train"  # the one pair may have drawn any split
+    cache = Cache.load(out)
+    entry = next(c for c in cache.manifest.clips if c.is_pair)
+    entry.split = "train"  # the one pair may have drawn any split
     data = dataset.PairMotionDataset(cache, "train", max_frames=40, seed=2)
-    a, b = cache.clip(entry, "start"), cache.clip(entry, "partner_start")
+    a, b = cache.clip(entry), cache.clip(entry, partner=True)
     real = np.linalg.norm(
         motion.positions_from_features(a)[:, 0, [0, 2]] - motion.positions_from_features(b)[:, 0, [0, 2]],
         axis=-1,
@@ -167,7 +194,7 @@ def test_files_of_one_name_in_two_folders_stay_two_clips(tmp_path):
         (tmp_path / "in" / sub).mkdir(parents=True)
         write_walk(tmp_path / "in" / sub / "walk.bvh", seed=seed)
     manifest = _build_folder(tmp_path / "in", tmp_path / "cache")
-    assert sorted(c["id"] for c in manifest["clips"]) == ["user_a__walk", "user_b__walk"]
+    assert sorted(c.id for c in manifest.clips) == ["user_a__walk", "user_b__walk"]
 
 
 def test_nan_and_too_short_files_are_listed_and_left_out(tmp_path):
@@ -181,10 +208,10 @@ def test_nan_and_too_short_files_are_listed_and_left_out(tmp_path):
     write_walk(folder / "short.bvh", frames=20, fps=60.0)  # 10 frames at 30 fps
     out = tmp_path / "cache"
     manifest = _build_folder(folder, out)
-    assert sorted(c["id"] for c in manifest["clips"]) == ["user_walk_0", "user_walk_1", "user_walk_2"]
-    assert "NaN or infinite" in manifest["failures"]["user_broken"]
-    assert "too short" in manifest["failures"]["user_short"]
-    cache = dataset.Cache.load(out)
+    assert sorted(c.id for c in manifest.clips) == ["user_walk_0", "user_walk_1", "user_walk_2"]
+    assert "NaN or infinite" in manifest.failures["user_broken"]
+    assert "too short" in manifest.failures["user_short"]
+    cache = Cache.load(out)
     assert np.isfinite(cache.normalizer.mean).all() and np.isfinite(cache.normalizer.std).all()
 
 
@@ -207,8 +234,8 @@ def test_identical_clips_share_one_split(tmp_path):
     for i in range(40):
         (folder / f"copy_{i:02d}.bvh").write_bytes((folder / "walk.bvh").read_bytes())
     manifest = _build_folder(folder, tmp_path / "cache")
-    assert len(manifest["clips"]) == 41
-    assert {c["split"] for c in manifest["clips"]} == {"train"}  # copies never reach the held-out sets
+    assert len(manifest.clips) == 41
+    assert {c.split for c in manifest.clips} == {"train"}  # copies never reach the held-out sets
 
 
 def test_a_lying_frame_time_is_warned_about_and_can_be_overridden(tmp_path):
@@ -219,12 +246,12 @@ def test_a_lying_frame_time_is_warned_about_and_can_be_overridden(tmp_path):
     header = next(line for line in text.splitlines() if line.startswith("Frame Time"))
     path.write_text(text.replace(header, "Frame Time: 0.00138889"))  # says 720 fps: 12x too fast
     manifest = _build_folder(folder, tmp_path / "lying")
-    assert "moves faster than a person" in manifest["warnings"]["user_fast"]
+    assert "moves faster than a person" in manifest.warnings["user_fast"]
     fixed = _build_folder(folder, tmp_path / "flag", frame_time=1 / 60)
-    assert not fixed["warnings"] and fixed["clips"][0]["frames"] == 299  # 10 s at 30 fps
+    assert not fixed.warnings and fixed.clips[0].frames == 299  # 10 s at 30 fps
     (folder / "fast.json").write_text('{"frame_time": 0.0166667}')
     sidecar = _build_folder(folder, tmp_path / "sidecar")
-    assert not sidecar["warnings"] and sidecar["clips"][0]["frames"] == 299
+    assert not sidecar.warnings and sidecar.clips[0].frames == 299
 
 
 def test_a_header_slower_than_the_data_is_fixed_from_the_command_line(tmp_path, capsys):

@@ -16,7 +16,7 @@ import torch
 from eval_inputs import cache_of
 
 from core import layout, motion
-from core.data.dataset import Cache
+from core.data.cache import Cache
 from core.eval import metrics, paper, runner
 from core.eval.network import (
     PERSON_DIM,
@@ -323,8 +323,8 @@ def test_pair_samples_hold_two_people_and_the_interaction_caption():
 
 def _train_cache() -> Cache:
     cache = _tiny_cache()
-    for c in cache.manifest["clips"] + cache.manifest["synthetic_pairs"]:
-        c["split"] = "train"
+    for c in [*cache.manifest.clips, *cache.manifest.synthetic_pairs]:
+        c.split = "train"
     return cache
 
 

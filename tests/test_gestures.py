@@ -15,14 +15,14 @@ CACHE = REPO / "cache" / "dataset"
 
 @pytest.fixture(scope="module")
 def clips():
-    from core.data.dataset import Cache
+    from core.data.cache import Cache
 
     if not (CACHE / "manifest.json").exists():
         pytest.skip("no dataset cache (python -m core.tools.data build)")
     cache = Cache.load(CACHE)
     out = defaultdict(list)
-    for entry in cache.manifest["clips"]:
-        out[entry.get("content")].append(cache.clip(entry)[:, :66].reshape(-1, 22, 3))
+    for entry in cache.manifest.clips:
+        out[entry.content].append(cache.clip(entry)[:, :66].reshape(-1, 22, 3))
     return out
 
 

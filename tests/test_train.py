@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import shutil
 import subprocess
 import sys
@@ -35,9 +34,9 @@ def cache(tmp_path_factory):
     )  # fmt: skip
     out = tmp_path_factory.mktemp("cache")
     manifest = build.build(raws, out, workers=1, synthetic_pairs=0)
-    for c in manifest["clips"]:  # a tiny set: train on everything
-        c["split"] = "train"
-    (out / "manifest.json").write_text(json.dumps(manifest))
+    for c in manifest.clips:  # a tiny set: train on everything
+        c.split = "train"
+    manifest.save(out / "manifest.json")
     return out
 
 
@@ -142,12 +141,17 @@ def _stage_one(cache, out) -> Path:
 def test_rare_actions_are_drawn_more_often_with_balance(balance, share):
     import numpy as np
 
-    from core.data.dataset import Cache, SingleMotionDataset
+    from core.data.cache import Cache, Manifest
+    from core.data.dataset import SingleMotionDataset
     from core.motion import Normalizer
 
     clips = [{"id": f"c{i}", "source": "s", "start": 0, "frames": 10, "texts": ["t"], "split": "train",
               "content": "common" if i < 9 else "rare"} for i in range(10)]  # fmt: skip
-    cache = Cache(np.zeros((10, 262), np.float32), Normalizer(np.zeros(262), np.ones(262)), {"clips": clips})
+    cache = Cache(
+        np.zeros((10, 262), np.float32),
+        Normalizer(np.zeros(262), np.ones(262)),
+        Manifest.from_json({"clips": clips}),
+    )
     data = SingleMotionDataset(cache, balance=balance)
     assert data.weights.sum() == pytest.approx(1.0)
     assert data.weights[-1] == pytest.approx(share)

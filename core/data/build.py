@@ -9,7 +9,6 @@ lead person's frame. Per-clip results are kept in ``parts/`` so an interrupted b
 from __future__ import annotations
 
 import hashlib
-import json
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -19,6 +18,7 @@ from safetensors.numpy import load_file, save_file
 
 from .. import bvh, joint_maps, layout, motion
 from . import captions
+from .cache import ClipEntry, Manifest, SyntheticPair
 from .sources import RawClip
 
 CACHE_VERSION = 1
@@ -42,26 +42,26 @@ class BuildError(ValueError):
     """The cache cannot be built at all (every file failed); the message lists why."""
 
 
-def assign_splits(clips: list[dict]) -> None:
+def assign_splits(clips: list[ClipEntry]) -> None:
     """Deterministic split by clip, stratified per source: within each source clips are ordered by
     a hash of their id; the first 5 % (at least one) are test, the next 5 % (at least one) val.
     Sources with fewer than five clips go to train whole. Clips of one ``digest`` (identical
     motion) that would fall into different splits all go to train, so no copy of a held-out clip
     is trained on."""
-    by_source: dict[str, list[dict]] = {}
+    by_source: dict[str, list[ClipEntry]] = {}
     for c in clips:
-        by_source.setdefault(c["source"], []).append(c)
+        by_source.setdefault(c.source, []).append(c)
     for group in by_source.values():
-        group.sort(key=lambda c: _rank(c["id"]))
+        group.sort(key=lambda c: _rank(c.id))
         n = len(group)
         cut = max(1, round(0.05 * n)) if n >= 5 else 0
         splits: dict[str, set[str]] = {}
         for i, c in enumerate(group):
-            c["split"] = "test" if i < cut else "val" if i < 2 * cut else "train"
-            splits.setdefault(c.get("digest", c["id"]), set()).add(c["split"])
+            c.split = "test" if i < cut else "val" if i < 2 * cut else "train"
+            splits.setdefault(c.digest or c.id, set()).add(c.split)
         for c in group:
-            if len(splits[c.get("digest", c["id"])]) > 1:
-                c["split"] = "train"
+            if len(splits[c.digest or c.id]) > 1:
+                c.split = "train"
 
 
 # Faster than any human moves (m/s): a clip whose pelvis or any joint goes faster is most likely
@@ -130,20 +130,20 @@ def process_clip(raw: RawClip, parts: Path) -> Path:
     return out
 
 
-def _synthetic_pairs(clips: list[dict], count: int, seed: int) -> list[dict]:
+def _synthetic_pairs(clips: list[ClipEntry], count: int, seed: int) -> list[SyntheticPair]:
     """Pairs of real single-person clips placed relative to each other, with texts that say how.
     Locomotion walks side by side or follows; gestures face each other at talking distance."""
     rng = np.random.default_rng(seed)
-    by_split: dict[str, list[dict]] = {}
+    by_split: dict[str, list[ClipEntry]] = {}
     for c in clips:
-        if c["source"] == "bandai-namco":
-            by_split.setdefault(c["split"], []).append(c)
+        if c.source == "bandai-namco":
+            by_split.setdefault(c.split, []).append(c)
     pairs = []
     for split, pool in sorted(by_split.items()):
         n = max(1, int(count * len(pool) / max(1, sum(len(p) for p in by_split.values()))))
         for _ in range(n):
             a, b = (pool[i] for i in rng.choice(len(pool), 2, replace=False))
-            moving = a["content"] in LOCOMOTION or b["content"] in LOCOMOTION
+            moving = a.content in LOCOMOTION or b.content in LOCOMOTION
             arrangement = str(
                 rng.choice(["side_by_side", "behind"] if moving else ["facing", "facing", "apart"])
             )
@@ -160,18 +160,18 @@ def _synthetic_pairs(clips: list[dict], count: int, seed: int) -> list[dict]:
                 angle = rng.uniform(-np.pi, np.pi)
                 offset, heading = (3.0 * np.sin(angle), 3.0 * np.cos(angle)), rng.uniform(-np.pi, np.pi)
             pairs.append(
-                {
-                    "a": a["id"],
-                    "b": b["id"],
-                    "split": split,
-                    "arrangement": arrangement,
-                    "offset": [float(offset[0]), float(offset[1])],
-                    "heading": float(heading),
-                    "interaction_texts": captions.synthetic_interaction_captions(
-                        a["texts"][0], b["texts"][0], arrangement
+                SyntheticPair(
+                    a=a.id,
+                    b=b.id,
+                    split=split,
+                    arrangement=arrangement,
+                    offset=[float(offset[0]), float(offset[1])],
+                    heading=float(heading),
+                    interaction_texts=captions.synthetic_interaction_captions(
+                        a.texts[0], b.texts[0], arrangement
                     ),
-                    "synthetic": True,
-                }
+                    synthetic=True,
+                )
             )
     return pairs
 
@@ -183,7 +183,7 @@ def build(
     synthetic_pairs: int = 3000,
     seed: int = 0,
     progress=None,
-) -> dict:
+) -> Manifest:
     """Build (or resume) the cache in ``out_dir``; returns the manifest."""
     start = time.time()
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -218,28 +218,26 @@ def build(
         why = implausible_speed(motion.positions_from_features(feats))
         if why:
             warnings[raw.clip_id] = why
-        entry = {
-            "id": raw.clip_id,
-            "source": raw.source,
-            "file": str(raw.path.name),
-            "start": cursor,
-            "frames": len(feats),
-            "texts": raw.texts,
-            "licence": raw.licence,
-            "synthetic": False,
+        entry = ClipEntry(
+            id=raw.clip_id,
+            source=raw.source,
+            file=str(raw.path.name),
+            start=cursor,
+            frames=len(feats),
+            texts=raw.texts,
+            licence=raw.licence,
+            synthetic=False,
             # Identical motions (one file copied under two names) must share a split.
-            "digest": hashlib.sha1(np.ascontiguousarray(feats).tobytes()).hexdigest()[:16],
-        }
+            digest=hashlib.sha1(np.ascontiguousarray(feats).tobytes()).hexdigest()[:16],
+        )
         if raw.source == "bandai-namco":
-            entry["content"] = raw.clip_id.split("_")[1]
+            entry.content = raw.clip_id.split("_")[1]
         blocks.append(feats)
         cursor += len(feats)
         if "partner" in tensors:
-            entry.update(
-                partner_start=cursor,
-                partner_texts=raw.partner_texts,
-                interaction_texts=raw.interaction_texts,
-            )
+            entry.partner_start = cursor
+            entry.partner_texts = raw.partner_texts
+            entry.interaction_texts = raw.interaction_texts
             blocks.append(tensors["partner"])
             cursor += len(feats)
         clips.append(entry)
@@ -250,44 +248,42 @@ def build(
     assign_splits(clips)
     features = np.concatenate(blocks).astype(np.float32)
     train_rows = [
-        features[c[k] : c[k] + c["frames"]]
+        features[start : start + c.frames]
         for c in clips
-        if c["split"] == "train"
-        for k in ("start", "partner_start")
-        if k in c
+        if c.split == "train"
+        for start in (c.start, c.partner_start)
+        if start is not None
     ]
     norm = motion.Normalizer.fit(train_rows)
     save_file(
         {"features": features, "mean": norm.mean, "std": norm.std}, str(out_dir / "features.safetensors")
     )
-    manifest = {
-        "version": CACHE_VERSION,
-        "fps": layout.FPS,
-        "clips": clips,
-        "synthetic_pairs": _synthetic_pairs(clips, synthetic_pairs, seed),
-        "failures": failures,
-        "warnings": warnings,
-        "licences": sorted({c["licence"] for c in clips}),
-        "build_seconds": round(time.time() - start, 1),
-    }
-    manifest["statistics"] = statistics(manifest)
-    (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=1))
+    manifest = Manifest(
+        version=CACHE_VERSION,
+        fps=layout.FPS,
+        clips=clips,
+        synthetic_pairs=_synthetic_pairs(clips, synthetic_pairs, seed),
+        failures=failures,
+        warnings=warnings,
+        licences=sorted({c.licence for c in clips}),
+        build_seconds=round(time.time() - start, 1),
+    )
+    manifest.statistics = statistics(manifest)
+    manifest.save(out_dir / "manifest.json", indent=1)
     return manifest
 
 
-def statistics(manifest: dict) -> dict:
+def statistics(manifest: Manifest) -> dict:
     """Clips, minutes and frames per source and split (pairs count both people's frames)."""
     table: dict = {}
-    for c in manifest["clips"]:
-        people = 2 if "partner_start" in c else 1
-        row = table.setdefault(c["source"], {}).setdefault(
-            c["split"], {"clips": 0, "frames": 0, "minutes": 0.0}
-        )
+    for c in manifest.clips:
+        people = 2 if c.is_pair else 1
+        row = table.setdefault(c.source, {}).setdefault(c.split, {"clips": 0, "frames": 0, "minutes": 0.0})
         row["clips"] += 1
-        row["frames"] += c["frames"] * people
+        row["frames"] += c.frames * people
         row["minutes"] = round(row["frames"] / layout.FPS / 60, 2)
     synth: dict = {}
-    for p in manifest["synthetic_pairs"]:
-        synth[p["split"]] = synth.get(p["split"], 0) + 1
+    for p in manifest.synthetic_pairs:
+        synth[p.split] = synth.get(p.split, 0) + 1
     table["synthetic-pairs"] = {k: {"pairs": v} for k, v in sorted(synth.items())}
     return table

@@ -3,48 +3,13 @@ random mirroring, single people for stage 1 and (target, condition) pairs for st
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass
-from pathlib import Path
-
 import numpy as np
-from safetensors.numpy import load_file
 
 from .. import layout, motion
-from ..motion import recanonicalize, rigid  # noqa: F401 - the dataset API re-exports them
-from ..rotations import y_rotation
+from ..motion import recanonicalize
 from ..text_mirror import mirror_text
-
-
-@dataclass
-class Cache:
-    features: np.ndarray
-    normalizer: motion.Normalizer
-    manifest: dict
-
-    @classmethod
-    def load(cls, path: Path) -> Cache:
-        path = Path(path)
-        if not (path / "manifest.json").exists():
-            raise FileNotFoundError(
-                f"no dataset cache at {path}: build it with `python -m core.tools.data build`"
-            )
-        tensors = load_file(str(path / "features.safetensors"))
-        manifest = json.loads((path / "manifest.json").read_text())
-        return cls(tensors["features"], motion.Normalizer(tensors["mean"], tensors["std"]), manifest)
-
-    def clip(self, entry: dict, key: str = "start") -> np.ndarray:
-        return self.features[entry[key] : entry[key] + entry["frames"]]
-
-    def clips(self, split: str) -> list[dict]:
-        return [c for c in self.manifest["clips"] if c["split"] == split]
-
-
-def _crop(rng: np.random.Generator, frames: int, max_frames: int) -> slice:
-    if frames <= max_frames:
-        return slice(0, frames)
-    s = int(rng.integers(0, frames - max_frames + 1))
-    return slice(s, s + max_frames)
+from .cache import Cache
+from .sampling import crop, pick, real_pair, synthetic_pair
 
 
 class SingleMotionDataset:
@@ -70,11 +35,11 @@ class SingleMotionDataset:
         self.rng = np.random.default_rng(seed)
         self.items = []
         for c in cache.clips(split):
-            self.items.append((c, "start", c["texts"]))
-            if "partner_start" in c:
-                self.items.append((c, "partner_start", c["partner_texts"]))
+            self.items.append((c, False, c.texts))
+            if c.is_pair:
+                self.items.append((c, True, c.partner_texts))
         self.mirror = split == "train"
-        groups = [c.get("content", c.get("source")) for c, _, _ in self.items]
+        groups = [c.group for c, _, _ in self.items]
         counts = {g: groups.count(g) for g in set(groups)}
         w = np.array([counts[g] ** -balance for g in groups])
         self.weights = w / w.sum()
@@ -87,8 +52,8 @@ class SingleMotionDataset:
         return _with_mirrored(t for _, _, texts in self.items for t in texts)
 
     def __getitem__(self, i: int) -> dict:
-        entry, key, texts = self.items[i]
-        feats = self.cache.clip(entry, key)[_crop(self.rng, entry["frames"], self.max_frames)]
+        entry, partner, texts = self.items[i]
+        feats = self.cache.clip(entry, partner)[crop(self.rng, entry.frames, self.max_frames)]
         text = texts[int(self.rng.integers(len(texts)))]
         if self.mirror and self.rng.random() < 0.5:
             feats, text = motion.mirror_features(feats), mirror_text(text)
@@ -115,14 +80,10 @@ class PairMotionDataset:
     ):
         self.cache, self.max_frames = cache, max_frames
         self.rng = np.random.default_rng(seed)
-        self.real = [c for c in cache.clips(split) if "partner_start" in c]
-        by_id = {c["id"]: c for c in cache.manifest["clips"]}
+        self.real = [c for c in cache.clips(split) if c.is_pair]
+        by_id = cache.manifest.by_id()
         self.synthetic = (
-            [
-                (p, by_id[p["a"]], by_id[p["b"]])
-                for p in cache.manifest["synthetic_pairs"]
-                if p["split"] == split
-            ]
+            [(p, by_id[p.a], by_id[p.b]) for p in cache.manifest.synthetic_pairs if p.split == split]
             if use_synthetic
             else []
         )
@@ -136,36 +97,21 @@ class PairMotionDataset:
 
     def all_texts(self) -> list[str]:
         """Every caption and interaction text a sample can carry (mirrored ones included), each once."""
-        keys = ("texts", "partner_texts", "interaction_texts")
-        real = (t for c in self.real for k in keys for t in c.get(k, []))
-        synthetic = (
-            t for p, a, b in self.synthetic for t in (*p["interaction_texts"], *a["texts"], *b["texts"])
-        )
+        real = (t for c in self.real for t in (*c.texts, *c.partner_texts, *(c.interaction_texts or [])))
+        synthetic = (t for p, a, b in self.synthetic for t in (*p.interaction_texts, *a.texts, *b.texts))
         return _with_mirrored([*real, *synthetic])
 
-    def _pick(self, texts: list[str]) -> str:
-        return texts[int(self.rng.integers(len(texts)))] if texts else ""
-
     def _real(self) -> tuple[np.ndarray, np.ndarray, str, str, str]:
-        c = self.real[int(self.rng.integers(len(self.real)))]
-        window = _crop(self.rng, c["frames"], self.max_frames)
-        a, b = self.cache.clip(c, "start")[window], self.cache.clip(c, "partner_start")[window]
-        return (
-            a,
-            b,
-            self._pick(c["texts"]),
-            self._pick(c["partner_texts"]),
-            self._pick(c["interaction_texts"]),
-        )
+        rng = self.rng
+        c = self.real[int(rng.integers(len(self.real)))]
+        a, b = real_pair(self.cache, c, rng, self.max_frames)
+        return a, b, pick(rng, c.texts), pick(rng, c.partner_texts), pick(rng, c.interaction_texts)
 
     def _synthetic(self) -> tuple[np.ndarray, np.ndarray, str, str, str]:
-        p, ca, cb = self.synthetic[int(self.rng.integers(len(self.synthetic)))]
-        n = min(ca["frames"], cb["frames"], self.max_frames)
-        a = self.cache.clip(ca)[_crop(self.rng, ca["frames"], n)]
-        b = self.cache.clip(cb)[_crop(self.rng, cb["frames"], n)]
-        (a,), (b,) = recanonicalize(a), recanonicalize(b)
-        b = rigid(b, y_rotation(p["heading"]), np.array([p["offset"][0], 0.0, p["offset"][1]]))
-        return a, b, self._pick(ca["texts"]), self._pick(cb["texts"]), self._pick(p["interaction_texts"])
+        rng = self.rng
+        p, ca, cb = self.synthetic[int(rng.integers(len(self.synthetic)))]
+        a, b = synthetic_pair(self.cache, p, ca, cb, min(ca.frames, cb.frames, self.max_frames), rng)
+        return a, b, pick(rng, ca.texts), pick(rng, cb.texts), pick(rng, p.interaction_texts)
 
     def __getitem__(self, i: int) -> dict:
         a, b, text_a, text_b, inter = (

@@ -14,8 +14,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.implicit import CONTROL_JOINTS, HINT_DIM
+from ..motion import rigid
 from ..rotations import y_rotation
-from .dataset import Cache, SingleMotionDataset, rigid
+from .cache import Cache
+from .dataset import SingleMotionDataset
 
 PELVIS_SHARE = 0.5  # of the samples; the other joints share the rest equally
 GROUND_ONLY = 0.5  # of the pelvis hints: x and z only

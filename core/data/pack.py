@@ -20,16 +20,17 @@ import numpy as np
 from safetensors.numpy import load_file, save_file
 
 from .. import layout, motion
+from .cache import Manifest
 
 STEP = 0.0005  # metres a quantisation unit
 FORMAT = 1
 PRESET = 6  # LZMA: 3 packs a third larger (17.8 against 13.4 MB) in a quarter of the time
 
 
-def segments(manifest: dict) -> list[tuple[int, int]]:
+def segments(manifest: Manifest) -> list[tuple[int, int]]:
     """(start, frames) of every stretch of feature rows the manifest refers to, in row order."""
-    spans = {(c["start"], c["frames"]) for c in manifest["clips"]}
-    spans |= {(c["partner_start"], c["frames"]) for c in manifest["clips"] if "partner_start" in c}
+    spans = {(c.start, c.frames) for c in manifest.clips}
+    spans |= {(c.partner_start, c.frames) for c in manifest.clips if c.is_pair}
     return sorted(spans)
 
 
@@ -45,10 +46,10 @@ def pack(cache: Path, out: Path, splits: tuple[str, ...] | None = None) -> dict:
     clips (and synthetic pairs) of ``splits`` only when given (rows keep their numbers)."""
     cache, out = Path(cache), Path(out)
     tensors = load_file(str(cache / "features.safetensors"))
-    manifest = json.loads((cache / "manifest.json").read_text())
+    manifest = Manifest.load(cache / "manifest.json")
     if splits is not None:
-        manifest["clips"] = [c for c in manifest["clips"] if c["split"] in splits]
-        manifest["synthetic_pairs"] = [p for p in manifest["synthetic_pairs"] if p["split"] in splits]
+        manifest.clips = [c for c in manifest.clips if c.split in splits]
+        manifest.synthetic_pairs = [p for p in manifest.synthetic_pairs if p.split in splits]
     features = tensors["features"]
     firsts, steps = [], []
     spans = segments(manifest)
@@ -73,7 +74,7 @@ def pack(cache: Path, out: Path, splits: tuple[str, ...] | None = None) -> dict:
         "segments": spans,
         "mean": tensors["mean"].tolist(),
         "std": tensors["std"].tolist(),
-        "manifest": manifest,
+        "manifest": manifest.to_json(),
     }
     (out / "pack.json").write_bytes(lzma.compress(json.dumps(header).encode(), preset=PRESET))
     return header
@@ -81,7 +82,8 @@ def pack(cache: Path, out: Path, splits: tuple[str, ...] | None = None) -> dict:
 
 def training_texts(cache_dir: Path) -> list[str]:
     """Every caption the three training stages draw from a cache (mirrored ones included)."""
-    from .dataset import Cache, PairMotionDataset, SingleMotionDataset
+    from .cache import Cache
+    from .dataset import PairMotionDataset, SingleMotionDataset
     from .hints import HintMotionDataset
 
     cache = Cache.load(cache_dir)
@@ -91,7 +93,7 @@ def training_texts(cache_dir: Path) -> list[str]:
     return list(dict.fromkeys(t for t in texts if t))
 
 
-def unpack(packed: Path, cache: Path) -> dict:
+def unpack(packed: Path, cache: Path) -> Manifest:
     """Rebuild a cache folder (features.safetensors, manifest.json) from ``pack``'s output."""
     packed, cache = Path(packed), Path(cache)
     header = json.loads(lzma.decompress((packed / "pack.json").read_bytes()))
@@ -115,5 +117,6 @@ def unpack(packed: Path, cache: Path) -> dict:
         "std": np.asarray(header["std"], np.float32),
     }
     save_file(tensors, str(cache / "features.safetensors"))
-    (cache / "manifest.json").write_text(json.dumps(header["manifest"]))
-    return header["manifest"]
+    manifest = Manifest.from_json(header["manifest"])
+    manifest.save(cache / "manifest.json")
+    return manifest

@@ -49,7 +49,7 @@ def start_run(args, log=None):
     checkpoint loaded."""
     import torch
 
-    from ..data.dataset import Cache
+    from ..data.cache import Cache
     from ..generate import Generator
 
     log = log or (lambda s: print(s, file=sys.stderr, flush=True))

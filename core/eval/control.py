@@ -580,7 +580,7 @@ def run(args, log=None) -> ControlResult:
     result.command = "python -m core.tools.control_eval " + " ".join(args.argv)
     result.wall_seconds = time.time() - start
     result.git_commit = git_commit()
-    result.data = DataInfo(shown(args.cache), cache.manifest.get("version"))
+    result.data = DataInfo(shown(args.cache), cache.manifest.version)
     return result
 
 

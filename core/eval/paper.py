@@ -373,7 +373,7 @@ def run(args, log=None) -> PaperResult:
             shown(args.checkpoint), sha256(Path(args.checkpoint)), stage, ckpt_meta.get("steps")
         ),
         evaluator=EvaluatorInfo(shown(ev_weights), sha256(ev_weights), evaluators.metadata.get("steps")),
-        data=DataInfo(shown(args.cache), cache.manifest.get("version")),
+        data=DataInfo(shown(args.cache), cache.manifest.version),
         settings=PaperSettings(
             guidance=guidance,
             seeds=[replication_seed(args.seed, r) for r in range(args.replications)],

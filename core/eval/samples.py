@@ -9,8 +9,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import layout, motion
-from ..motion import recanonicalize, rigid
-from ..rotations import y_rotation
+from ..data.cache import Cache, ClipEntry
+from ..data.sampling import crop, pick, real_pair, synthetic_pair
+from ..motion import recanonicalize
 from ..text_mirror import mirror_text
 
 MAX_FEATURE_FRAMES = layout.MAX_FRAMES - 1  # 299: a 10 s clip has one feature frame fewer
@@ -23,27 +24,6 @@ def select(n_items: int, limit: int | None, seed: int, always: int = 0) -> list[
     rest = np.random.default_rng(seed).permutation(np.arange(always, n_items)).tolist()
     chosen = list(range(min(always, n_items))) + rest
     return chosen if limit is None else chosen[:limit]
-
-
-def _window(rng: np.random.Generator, frames: int, length: int) -> slice:
-    """A random crop of ``length`` frames of a clip of ``frames`` (all of it when shorter)."""
-    if frames <= length:
-        return slice(0, frames)
-    s = int(rng.integers(0, frames - length + 1))
-    return slice(s, s + length)
-
-
-def _pick(rng: np.random.Generator, texts: list[str]) -> str:
-    return texts[int(rng.integers(len(texts)))] if texts else ""
-
-
-def synthetic_pair(cache, pair: dict, a: dict, b: dict, frames: int, rng) -> tuple[np.ndarray, np.ndarray]:
-    """A synthetic pair's two people, ``frames`` long: a random crop of each clip in its own
-    canonical frame, person 2 placed by the pair's heading and ground offset."""
-    (fa,) = recanonicalize(cache.clip(a)[_window(rng, a["frames"], frames)])
-    (fb,) = recanonicalize(cache.clip(b)[_window(rng, b["frames"], frames)])
-    offset = np.array([pair["offset"][0], 0.0, pair["offset"][1]])
-    return fa, rigid(fb, y_rotation(pair["heading"]), offset)
 
 
 # --- the evaluator's samples ---------------------------------------------------------------------------
@@ -76,7 +56,7 @@ class SampleSource:
 
     def __init__(
         self,
-        cache,
+        cache: Cache,
         split: str,
         persons: int,
         seed: int = 0,
@@ -89,19 +69,19 @@ class SampleSource:
         self.mirror, self.max_frames = mirror, max_frames
         clips = cache.clips(split)
         if persons == 1:
-            self.items = [(c, "start", c["texts"]) for c in clips]
-            self.items += [(c, "partner_start", c["partner_texts"]) for c in clips if "partner_start" in c]
+            self.items = [(c, False, c.texts) for c in clips]
+            self.items += [(c, True, c.partner_texts) for c in clips if c.is_pair]
             self.items = [it for it in self.items if it[2]]
             self.real, self.synthetic = [], []
             if not self.items:
                 raise ValueError(f"no captioned clips in split {split!r}")
         elif persons == 2:
-            by_id = {c["id"]: c for c in cache.manifest["clips"]}
-            self.real = [c for c in clips if "partner_start" in c and c.get("interaction_texts")]
+            by_id = cache.manifest.by_id()
+            self.real = [c for c in clips if c.is_pair and c.interaction_texts]
             self.synthetic = [
-                (p, by_id[p["a"]], by_id[p["b"]])
-                for p in cache.manifest.get("synthetic_pairs", [])
-                if p["split"] == split and p.get("interaction_texts")
+                (p, by_id[p.a], by_id[p.b])
+                for p in cache.manifest.synthetic_pairs
+                if p.split == split and p.interaction_texts
             ]
             if not self.real and not self.synthetic:
                 raise ValueError(f"no pairs in split {split!r}")
@@ -126,30 +106,28 @@ class SampleSource:
         """Item ``index`` with a random crop, caption (and, for pairs, reference and order)."""
         rng = self.rng
         if self.persons == 1:
-            entry, key, texts = self.items[index]
-            people = [self.cache.clip(entry, key)[_window(rng, entry["frames"], self.max_frames)]]
+            entry, partner, texts = self.items[index]
+            people = [self.cache.clip(entry, partner)[crop(rng, entry.frames, self.max_frames)]]
             person_texts, captions, inter = [texts], texts, []
-            name = entry["id"] + ("/partner" if key == "partner_start" else "")
+            name = entry.id + ("/partner" if partner else "")
         else:
             kind, i = self.items[index]
             if kind == "real":
                 c = self.real[i]
-                w = _window(rng, c["frames"], self.max_frames)
-                people = [self.cache.clip(c, "start")[w], self.cache.clip(c, "partner_start")[w]]
-                person_texts, inter, name = [c["texts"], c["partner_texts"]], c["interaction_texts"], c["id"]
+                people = list(real_pair(self.cache, c, rng, self.max_frames))
+                person_texts, inter, name = [c.texts, c.partner_texts], c.interaction_texts, c.id
             else:
                 p, ca, cb = self.synthetic[i]
-                n = min(ca["frames"], cb["frames"], self.max_frames)
+                n = min(ca.frames, cb.frames, self.max_frames)
                 people = list(synthetic_pair(self.cache, p, ca, cb, n, rng))
-                person_texts, inter = [ca["texts"], cb["texts"]], p["interaction_texts"]
-                name = f"{p['a']}+{p['b']}"
+                person_texts, inter, name = [ca.texts, cb.texts], p.interaction_texts, p.key
             captions = inter
         if self.mirror and rng.random() < 0.5:
             people = [motion.mirror_features(f) for f in people]
             person_texts = [[mirror_text(t) for t in ts] for ts in person_texts]
             captions = [mirror_text(t) for t in captions]
             inter = [mirror_text(t) for t in inter]
-        chosen = [_pick(rng, ts) for ts in person_texts]
+        chosen = [pick(rng, ts) for ts in person_texts]
         if self.persons == 1:
             (feats,) = recanonicalize(people[0])
             return Sample(feats[:, None], chosen[0], frozenset(captions), tuple(chosen), "", name)
@@ -159,7 +137,7 @@ class SampleSource:
             people = recanonicalize(people[1], people[0])[::-1]
         if rng.random() < 0.5:  # person order (the protocol's swap)
             people, chosen = people[::-1], chosen[::-1]
-        interaction = _pick(rng, list(inter))
+        interaction = pick(rng, list(inter))
         return Sample(np.stack(people, 1), interaction, frozenset(captions), tuple(chosen), interaction, name)
 
     def batch(self, size: int, pool: int = 4) -> list[list[Sample]]:
@@ -214,17 +192,17 @@ def pelvis_path(features: np.ndarray) -> np.ndarray:
     return motion.positions_from_features(features)[:, 0][:, [0, 2]].astype(np.float64)
 
 
-def single_people(cache, split: str) -> list[dict]:
+def single_people(cache: Cache, split: str) -> list[ClipEntry]:
     """The clips of ``split`` with one captioned person (no pair members) long enough to generate."""
-    return [
-        c
-        for c in cache.clips(split)
-        if "partner_start" not in c and c.get("texts") and c["frames"] >= MIN_GEN_FRAMES
-    ]
+    return [c for c in _captioned_singles(cache, split) if c.frames >= MIN_GEN_FRAMES]
+
+
+def _captioned_singles(cache: Cache, split: str) -> list[ClipEntry]:
+    return [c for c in cache.clips(split) if not c.is_pair and c.texts]
 
 
 def held_out_clips(
-    cache, split: str, limit: int | None, seed: int, max_frames: int = MAX_FEATURE_FRAMES
+    cache: Cache, split: str, limit: int | None, seed: int, max_frames: int = MAX_FEATURE_FRAMES
 ) -> tuple[list[Clip], int]:
     """(clips, number skipped as shorter than generate() accepts): single-person clips of ``split``
     (no pair members), a seeded choice of ``limit`` of them, each a seeded crop of at most
@@ -234,34 +212,32 @@ def held_out_clips(
     clips = []
     for i in select(len(usable), limit, seed):
         c = usable[i]
-        (feats,) = recanonicalize(cache.clip(c)[_window(rng, c["frames"], max_frames)])
-        clips.append(Clip(c["id"], c["texts"][0], feats, pelvis_path(feats)))
-    captioned = [c for c in cache.clips(split) if "partner_start" not in c and c.get("texts")]
-    return clips, len(captioned) - len(usable)
+        (feats,) = recanonicalize(cache.clip(c)[crop(rng, c.frames, max_frames)])
+        clips.append(Clip(c.id, c.texts[0], feats, pelvis_path(feats)))
+    return clips, len(_captioned_singles(cache, split)) - len(usable)
 
 
-def held_out_pair(cache, split: str, seed: int, max_frames: int = MAX_FEATURE_FRAMES) -> Pair | None:
+def held_out_pair(cache: Cache, split: str, seed: int, max_frames: int = MAX_FEATURE_FRAMES) -> Pair | None:
     """The split's first real pair (the salsa test pair), else its first synthetic pair, in person
     1's canonical frame; None when the split has neither."""
     rng = np.random.default_rng(seed)
-    real = [c for c in cache.clips(split) if "partner_start" in c and c["frames"] >= MIN_GEN_FRAMES]
+    real = [c for c in cache.clips(split) if c.is_pair and c.frames >= MIN_GEN_FRAMES]
     if real:
         c = real[0]
-        w = _window(rng, c["frames"], max_frames)
-        a, b = recanonicalize(cache.clip(c, "start")[w], cache.clip(c, "partner_start")[w])
-        inter = (c.get("interaction_texts") or [""])[0]
-        texts = (c["texts"][0], c["partner_texts"][0])
-        return Pair(c["id"], texts, inter, (a, b), (pelvis_path(a), pelvis_path(b)), True)
-    by_id = {c["id"]: c for c in cache.manifest["clips"]}
-    for p in cache.manifest.get("synthetic_pairs", []):
-        if p["split"] != split:
+        a, b = recanonicalize(*real_pair(cache, c, rng, max_frames))
+        inter = (c.interaction_texts or [""])[0]
+        texts = (c.texts[0], c.partner_texts[0])
+        return Pair(c.id, texts, inter, (a, b), (pelvis_path(a), pelvis_path(b)), True)
+    by_id = cache.manifest.by_id()
+    for p in cache.manifest.synthetic_pairs:
+        if p.split != split:
             continue
-        ca, cb = by_id[p["a"]], by_id[p["b"]]
-        n = min(ca["frames"], cb["frames"], max_frames)
+        ca, cb = by_id[p.a], by_id[p.b]
+        n = min(ca.frames, cb.frames, max_frames)
         if n < MIN_GEN_FRAMES:
             continue
         a, b = recanonicalize(*synthetic_pair(cache, p, ca, cb, n, rng))
-        inter = (p.get("interaction_texts") or [""])[0]
-        texts = (ca["texts"][0], cb["texts"][0])
-        return Pair(f"{p['a']}+{p['b']}", texts, inter, (a, b), (pelvis_path(a), pelvis_path(b)), False)
+        inter = (p.interaction_texts or [""])[0]
+        texts = (ca.texts[0], cb.texts[0])
+        return Pair(p.key, texts, inter, (a, b), (pelvis_path(a), pelvis_path(b)), False)
     return None

@@ -67,9 +67,9 @@ class EvaluatorTrainer:
             "trained_on": "train split only",
             "data": {
                 "cache": str(self.args.cache),
-                "cache_version": self.cache.manifest.get("version"),
-                "licences": self.cache.manifest.get("licences", []),
-                "statistics": self.cache.manifest.get("statistics", {}),
+                "cache_version": self.cache.manifest.version,
+                "licences": self.cache.manifest.licences or [],
+                "statistics": self.cache.manifest.statistics or {},
                 "train_items": {v: len(s) for v, s in self.sources.items()},
             },
         }

@@ -4,12 +4,13 @@ command line."""
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from ..data.cache import Manifest
 
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_DATA = REPO.parent / "shared" / "data"
@@ -36,8 +37,8 @@ class ProgressBar:
         sys.stderr.flush()
 
 
-def print_statistics(manifest: dict) -> None:
-    stats = manifest["statistics"]
+def print_statistics(manifest: Manifest) -> None:
+    stats = manifest.statistics
     print(f"{'source':<16}{'split':<7}{'clips':>7}{'frames':>10}{'minutes':>9}")
     for source, splits in stats.items():
         for split, row in splits.items():
@@ -45,15 +46,15 @@ def print_statistics(manifest: dict) -> None:
                 print(f"{source:<16}{split:<7}{row['pairs']:>7}  pairs composed from real clips")
             else:
                 print(f"{source:<16}{split:<7}{row['clips']:>7}{row['frames']:>10}{row['minutes']:>9.1f}")
-    if manifest.get("failures"):
-        print(f"{len(manifest['failures'])} files were left out:")
-        for clip_id, why in manifest["failures"].items():
+    if manifest.failures:
+        print(f"{len(manifest.failures)} files were left out:")
+        for clip_id, why in manifest.failures.items():
             print(f"  {clip_id}: {why}")
-    if manifest.get("warnings"):
-        print(f"{len(manifest['warnings'])} clips were kept with a warning:")
-        for clip_id, why in manifest["warnings"].items():
+    if manifest.warnings:
+        print(f"{len(manifest.warnings)} clips were kept with a warning:")
+        for clip_id, why in manifest.warnings.items():
             print(f"  {clip_id}: {why}")
-    print(f"build time {manifest['build_seconds']} s")
+    print(f"build time {manifest.build_seconds} s")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -91,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
 
         if args.command == "unpack":
             manifest = pack.unpack(args.packed, args.out)
-            print(f"unpacked {len(manifest['clips'])} clips into {args.out}")
+            print(f"unpacked {len(manifest.clips)} clips into {args.out}")
             return 0
         if not (args.cache / "manifest.json").exists():
             print(f"error: no cache at {args.cache}: build it first", file=sys.stderr)
@@ -134,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
         size = sum(f.stat().st_size for f in args.out.glob("*") if f.is_file())
         print(f"cache {args.out} ({size / 1e6:.1f} MB)")
     elif args.command == "stats":
-        print_statistics(json.loads((args.out / "manifest.json").read_text()))
+        print_statistics(Manifest.load(args.out / "manifest.json"))
     else:
         from .. import motion, skeleton
 

@@ -53,7 +53,7 @@ def parse_args(argv=None):
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    from ..data.dataset import Cache
+    from ..data.cache import Cache
 
     torch.set_num_threads(max(1, args.threads))
     cache = Cache.load(args.cache)
