@@ -9,5 +9,5 @@ ROTATIONS = slice(132, 258)  # local 6D rotations of joints 1..21
 CONTACTS = slice(258, 262)  # left ankle, left toe, right ankle, right toe
 
 FPS = 30
-MIN_FRAMES = 15
+MIN_CLIP_FRAMES = 15  # raw frames of the shortest clip the dataset keeps
 MAX_FRAMES = 300  # raw frames of one training crop; 299 feature frames after velocities

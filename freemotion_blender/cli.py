@@ -371,17 +371,17 @@ def save_blend(path: Path) -> None:
 def generate(args: argparse.Namespace) -> dict:
     import bpy
 
-    from . import generation
+    from . import scene_run
 
     check_args(args)
     scene = bpy.context.scene
     scene.render.fps, scene.render.fps_base = CLI_FPS, 1.0
     fill_scene(bpy.context, args)
-    plan = generation.build_plan(scene)
+    plan = scene_run.build_plan(scene)
     plan.request.settings.precision = args.precision
-    generation.check_request(plan, args.checkpoint)
-    motions = generation.run(plan, args.checkpoint, args.threads, progress=_progress)
-    summary = generation.apply(bpy.context, plan, motions)
+    scene_run.check_request(plan, args.checkpoint)
+    motions = scene_run.run(plan, args.checkpoint, args.threads, progress=_progress)
+    summary = scene_run.apply(bpy.context, plan, motions)
     armatures = [item.target for item in scene.freemotion.characters]
     scene.frame_start = 1
     scene.frame_end = max(

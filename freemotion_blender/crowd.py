@@ -99,7 +99,7 @@ def add_crowd(context, crowd) -> list:
         empty = bpy.data.objects.new(f"{item.name} Start", None)
         empty.empty_display_type = "SINGLE_ARROW"
         empty.location = tuple(float(v) for v in point)
-        # A placement faces along its -Y axis (generation.object_heading).
+        # A placement faces along its -Y axis (scene_run.object_heading).
         empty.rotation_euler = (0.0, 0.0, math.atan2(float(face[0]), -float(face[1])))
         collection.objects.link(empty)
         item.prompt = prompt

@@ -21,7 +21,7 @@ import traceback
 
 import bpy
 
-from . import generation, preferences
+from . import preferences, scene_run
 from ._core import scene as core_scene
 
 TIMER_SECONDS = 0.1
@@ -38,7 +38,7 @@ def describe(exc: Exception, what: str) -> str:
 class Job:
     """One generation on a worker thread; the main thread reads ``progress`` and the outcome."""
 
-    def __init__(self, plan: generation.Plan, checkpoint, threads: int):
+    def __init__(self, plan: scene_run.Plan, checkpoint, threads: int):
         self.plan = plan
         self.checkpoint = checkpoint
         self.threads = threads
@@ -55,7 +55,7 @@ class Job:
 
     def _run(self) -> None:
         try:
-            self.motions = generation.run(
+            self.motions = scene_run.run(
                 self.plan, self.checkpoint, self.threads, self._on_progress, self.cancel_event.is_set
             )
         except Exception as exc:
@@ -115,18 +115,18 @@ class FREEMOTION_OT_generate(bpy.types.Operator):
         _set_status(context, message, is_error=True)
         return {"CANCELLED"}
 
-    def _prepare(self, context) -> generation.Plan | str:
+    def _prepare(self, context) -> scene_run.Plan | str:
         """The plan, or the message saying why there is none; nothing is changed either way."""
         try:
-            plan = generation.build_plan(context.scene)
-            generation.check_request(plan, preferences.checkpoint(context))
+            plan = scene_run.build_plan(context.scene)
+            scene_run.check_request(plan, preferences.checkpoint(context))
         except Exception as exc:
             return describe(exc, "Checking the characters")
         return plan
 
     def _apply(self, context, plan, motions) -> set[str]:
         try:
-            summary = generation.apply(context, plan, motions)
+            summary = scene_run.apply(context, plan, motions)
         except Exception as exc:
             return self._fail(context, describe(exc, "Keying the motion"))
         warnings = list(dict.fromkeys(w for m in motions for w in getattr(m, "warnings", ())))
@@ -145,7 +145,7 @@ class FREEMOTION_OT_generate(bpy.types.Operator):
             return self._fail(context, plan)
         _set_status(context, "Generating…")
         try:
-            motions = generation.run(
+            motions = scene_run.run(
                 plan, preferences.checkpoint(context), preferences.cpu_threads(context), None, None
             )
         except Exception as exc:

@@ -21,7 +21,7 @@ def extension_zip(tmp_path_factory):
 
 CROWD = """
 install(ZIP)
-generation = sys.modules[EXTENSION_MODULE + ".generation"]
+scene_run = sys.modules[EXTENSION_MODULE + ".scene_run"]
 scene = bpy.context.scene
 fm = scene.freemotion
 bpy.ops.freemotion.character_add()
@@ -38,7 +38,7 @@ RESULT["points"] = [list(c.placement.location) for c in items[1:]]
 RESULT["headings"] = [c.placement.rotation_euler.z for c in items[1:]]
 RESULT["collections"] = [c.users_collection[0].name for c in (i.placement for i in items[1:])]
 RESULT["seeds"] = [c.seed for c in items[1:]]
-plan = generation.build_plan(scene)
+plan = scene_run.build_plan(scene)
 RESULT["plan"] = [[p.placement.x, p.placement.z] for p in plan.request.people[1:]]
 before = data_counts()
 crowd.count, crowd.radius = 200, 1.0

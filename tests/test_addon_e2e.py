@@ -28,7 +28,7 @@ SCENE = """
 import math
 rig = sys.modules[EXTENSION_MODULE + ".rig"]
 operators = sys.modules[EXTENSION_MODULE + ".operators"]
-generation = sys.modules[EXTENSION_MODULE + ".generation"]
+scene_run = sys.modules[EXTENSION_MODULE + ".scene_run"]
 scene = bpy.context.scene
 scene.render.fps = 24  # not the model's 30: keys must be resampled by time
 fm = scene.freemotion
@@ -104,8 +104,8 @@ WORKER = (
     + """
 import time
 before = data_counts()
-plan = generation.build_plan(scene)
-generation.check_request(plan, CHECKPOINT)
+plan = scene_run.build_plan(scene)
+scene_run.check_request(plan, CHECKPOINT)
 
 def finish(job):
     job.start()
@@ -190,7 +190,7 @@ install(ZIP)
 core_motion = sys.modules[EXTENSION_MODULE + "._core"].load("motion")
 core_scene = sys.modules[EXTENSION_MODULE + "._core"].scene
 skeleton = sys.modules[EXTENSION_MODULE + "._core"].skeleton
-generation = sys.modules[EXTENSION_MODULE + ".generation"]
+scene_run = sys.modules[EXTENSION_MODULE + ".scene_run"]
 import numpy as np
 
 def made_up_motion(frames, shift):
@@ -207,21 +207,21 @@ for prompt in ("a person stands", "a person stands too"):
     bpy.ops.freemotion.character_add()
     fm.characters[-1].prompt = prompt
     fm.characters[-1].seconds = 1.0
-plan = generation.build_plan(bpy.context.scene)
+plan = scene_run.build_plan(bpy.context.scene)
 good = made_up_motion(30, 0.0)
 
 before = data_counts()
 broken = made_up_motion(30, 2.0)
 broken.rotations = broken.rotations[:, :21]  # not the 22-joint body: retargeting it must fail
 try:
-    generation.apply(bpy.context, plan, [good, broken])
+    scene_run.apply(bpy.context, plan, [good, broken])
     RESULT["raised"] = None
 except Exception as exc:
     RESULT["raised"] = type(exc).__name__
 RESULT["unchanged_after_failure"] = data_counts() == before
 RESULT["targets_after_failure"] = [c.target is None for c in fm.characters]
 
-summary = generation.apply(bpy.context, plan, [good, made_up_motion(30, 2.0)])
+summary = scene_run.apply(bpy.context, plan, [good, made_up_motion(30, 2.0)])
 RESULT["summary"] = summary
 after = data_counts()
 RESULT["new"] = {k: after[k] - before[k] for k in after}
@@ -230,9 +230,9 @@ RESULT["rigs"] = [r.type for r in rigs]
 
 # A second run keys the same rigs with new actions; the first takes stay, with fake users.
 first_actions = [r.animation_data.action for r in rigs]
-again = generation.build_plan(bpy.context.scene)
+again = scene_run.build_plan(bpy.context.scene)
 RESULT["second_run_targets"] = [c.target == r.name for c, r in zip(again.characters, rigs)]
-generation.apply(bpy.context, again, [good, made_up_motion(30, 2.0)])
+scene_run.apply(bpy.context, again, [good, made_up_motion(30, 2.0)])
 RESULT["second_run_objects"] = data_counts()["objects"] - after["objects"]
 RESULT["second_run_new_actions"] = [r.animation_data.action != a for r, a in zip(rigs, first_actions)]
 RESULT["first_takes_kept"] = [a.name in bpy.data.actions and a.use_fake_user for a in first_actions]
@@ -254,7 +254,7 @@ RESULT["after_purge"] = {
 rigs[0].animation_data.action = own
 replaced = rigs[1].animation_data.action.name
 fm.replace_last_take = True
-generation.apply(bpy.context, generation.build_plan(bpy.context.scene), [good, made_up_motion(30, 2.0)])
+scene_run.apply(bpy.context, scene_run.build_plan(bpy.context.scene), [good, made_up_motion(30, 2.0)])
 RESULT["replace"] = {
     "own_kept": "My own take" in bpy.data.actions,
     "take_gone": replaced not in bpy.data.actions,

@@ -149,10 +149,10 @@ RESULT["dependencies"] = dict(preferences.dependency_status())
 # The precision chosen in the preferences reaches the request core samples.
 bpy.ops.freemotion.character_add()
 bpy.context.scene.freemotion.characters[0].prompt = "a person waves"
-generation = sys.modules[EXTENSION_MODULE + ".generation"]
-RESULT["plan_precision"] = [generation.build_plan(bpy.context.scene).request.settings.precision]
+scene_run = sys.modules[EXTENSION_MODULE + ".scene_run"]
+RESULT["plan_precision"] = [scene_run.build_plan(bpy.context.scene).request.settings.precision]
 prefs.precision = "float32"
-RESULT["plan_precision"].append(generation.build_plan(bpy.context.scene).request.settings.precision)
+RESULT["plan_precision"].append(scene_run.build_plan(bpy.context.scene).request.settings.precision)
 # The preferences' sampler defaults are what "Reset Sampler Settings" gives a scene.
 prefs.default_steps, prefs.default_guidance_scale, prefs.default_control_strength = 12, 2.5, 0.5
 prefs.default_min_distance = 0.75
@@ -160,7 +160,7 @@ bpy.ops.freemotion.sampler_defaults()
 sampler = bpy.context.scene.freemotion.sampler
 names = ("steps", "guidance_scale", "control_strength", "min_distance")
 RESULT["reset_sampler"] = [getattr(sampler, k) for k in names]
-RESULT["plan_min_distance"] = generation.build_plan(bpy.context.scene).request.settings.min_distance
+RESULT["plan_min_distance"] = scene_run.build_plan(bpy.context.scene).request.settings.min_distance
 """
 
 

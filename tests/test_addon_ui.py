@@ -257,7 +257,7 @@ import math
 import numpy as np
 
 install(ZIP)
-generation = sys.modules[EXTENSION_MODULE + ".generation"]
+scene_run = sys.modules[EXTENSION_MODULE + ".scene_run"]
 scene = bpy.context.scene
 fm = scene.freemotion
 
@@ -283,7 +283,7 @@ second.prompt, second.seconds, second.path = "a person walks", 2.0, path
 fm.interaction = " two friends meet "
 fm.sampler.steps, fm.sampler.guidance_scale, fm.sampler.control_strength = 12, 2.0, 0.5
 fm.sampler.face_path, fm.sampler.plant_feet = False, False
-plan = generation.build_plan(scene)
+plan = scene_run.build_plan(scene)
 people = plan.request.people
 RESULT["texts"] = [p.text for p in people]
 RESULT["frames"] = [p.frames for p in people]

@@ -210,9 +210,9 @@ def build(
             continue
         tensors = load_file(str(part))
         feats = tensors["features"]
-        if len(feats) < layout.MIN_FRAMES - 1:
+        if len(feats) < layout.MIN_CLIP_FRAMES - 1:
             failures[raw.clip_id] = (
-                f"too short: {len(feats) + 1} frames at 30 fps, at least {layout.MIN_FRAMES} are needed"
+                f"too short: {len(feats) + 1} frames at 30 fps, at least {layout.MIN_CLIP_FRAMES} are needed"
             )
             continue
         why = implausible_speed(motion.positions_from_features(feats))

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..layout import MIN_FRAMES, NUM_JOINTS
+from ..layout import MIN_CLIP_FRAMES, NUM_JOINTS
 
 NUM_STORED_JOINTS = 62  # 22 body + 40 hand joints
 POSITION_COLUMNS = slice(0, NUM_JOINTS * 3)  # 0..65
@@ -103,7 +103,7 @@ class InterHumanIndex:
     ``skipped`` maps each listed-but-dropped id to why it was dropped.
     """
 
-    def __init__(self, root: str | Path, split: str = "train", min_frames: int = MIN_FRAMES):
+    def __init__(self, root: str | Path, split: str = "train", min_frames: int = MIN_CLIP_FRAMES):
         self.root = Path(root)
         self.split = split
         if (self.root / "split" / f"{split}.txt").is_file():

@@ -32,7 +32,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .. import integrity, motion
+from .. import generate, integrity, motion
 from ..provenance import git_commit
 from . import metrics
 from .command import outputs, parse, parser, report_head, sha256, shown, start_run
@@ -54,7 +54,6 @@ from .results import (
 from .runner import Column, Runner, features_of, markdown_table, replication_seed
 from .samples import (
     MAX_FEATURE_FRAMES,
-    MIN_GEN_FRAMES,
     Clip,
     Pair,
     SampleSource,
@@ -372,7 +371,7 @@ def build_report(result: ControlResult) -> str:
         f"- Data: `{cache}` (git commit {r.git_commit or '?'}), split `{st.split}`: "
         f"{st.clips} single-person clips "
         f"(seeded choice, seed {st.seed}, of {st.available} usable; {st.skipped_short} shorter than "
-        f"{MIN_GEN_FRAMES} frames left out), each cropped to at most {MAX_FEATURE_FRAMES} frames "
+        f"{generate.MIN_FRAMES} frames left out), each cropped to at most {MAX_FEATURE_FRAMES} frames "
         f"({st.mean_frames:.0f} on average) in the crop's canonical frame; prompt = the clip's first "
         "caption; target = the clip's own real pelvis ground path (x, z).",
         f"- Variants: `path` controls every frame; `waypoints` controls {WAYPOINTS} evenly spaced frames "

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import integrity, motion
+from .. import generate, integrity, motion
 from ..provenance import git_commit
 from . import metrics
 from .command import outputs, parse, parser, report_head, sha256, shown, start_run
@@ -45,7 +45,7 @@ from .results import (
     aggregate,
 )
 from .runner import Column, Runner, features_of, markdown_table, replication_seed
-from .samples import MAX_GEN_FRAMES, MIN_GEN_FRAMES, Sample, SampleSource, select
+from .samples import Sample, SampleSource, select
 
 PROTOCOL_BATCH = metrics.EVAL_BATCH_SIZE  # 96
 
@@ -82,7 +82,7 @@ PHYSICAL_COLUMNS = [
 
 def gen_frames(sample: Sample) -> int:
     """Frames to ask for so the features have the real clip's length (features lose one frame)."""
-    return int(np.clip(len(sample.motion) + 1, MIN_GEN_FRAMES, MAX_GEN_FRAMES))
+    return int(np.clip(len(sample.motion) + 1, generate.MIN_FRAMES, generate.MAX_FRAMES))
 
 
 # --- one replication ---------------------------------------------------------------------------------------

@@ -8,14 +8,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import layout, motion
+from .. import generate, layout, motion
 from ..data.cache import Cache, ClipEntry
 from ..data.sampling import crop, pick, real_pair, synthetic_pair
 from ..motion import recanonicalize
 from ..text_mirror import mirror_text
 
 MAX_FEATURE_FRAMES = layout.MAX_FRAMES - 1  # 299: a 10 s clip has one feature frame fewer
-MIN_GEN_FRAMES, MAX_GEN_FRAMES = 30, layout.MAX_FRAMES  # what core.generate accepts (1-10 s)
 
 
 def select(n_items: int, limit: int | None, seed: int, always: int = 0) -> list[int]:
@@ -194,7 +193,7 @@ def pelvis_path(features: np.ndarray) -> np.ndarray:
 
 def single_people(cache: Cache, split: str) -> list[ClipEntry]:
     """The clips of ``split`` with one captioned person (no pair members) long enough to generate."""
-    return [c for c in _captioned_singles(cache, split) if c.frames >= MIN_GEN_FRAMES]
+    return [c for c in _captioned_singles(cache, split) if c.frames >= generate.MIN_FRAMES]
 
 
 def _captioned_singles(cache: Cache, split: str) -> list[ClipEntry]:
@@ -221,7 +220,7 @@ def held_out_pair(cache: Cache, split: str, seed: int, max_frames: int = MAX_FEA
     """The split's first real pair (the salsa test pair), else its first synthetic pair, in person
     1's canonical frame; None when the split has neither."""
     rng = np.random.default_rng(seed)
-    real = [c for c in cache.clips(split) if c.is_pair and c.frames >= MIN_GEN_FRAMES]
+    real = [c for c in cache.clips(split) if c.is_pair and c.frames >= generate.MIN_FRAMES]
     if real:
         c = real[0]
         a, b = recanonicalize(*real_pair(cache, c, rng, max_frames))
@@ -234,7 +233,7 @@ def held_out_pair(cache: Cache, split: str, seed: int, max_frames: int = MAX_FEA
             continue
         ca, cb = by_id[p.a], by_id[p.b]
         n = min(ca.frames, cb.frames, max_frames)
-        if n < MIN_GEN_FRAMES:
+        if n < generate.MIN_FRAMES:
             continue
         a, b = recanonicalize(*synthetic_pair(cache, p, ca, cb, n, rng))
         inter = (p.interaction_texts or [""])[0]
