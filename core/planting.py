@@ -141,19 +141,30 @@ def plant_positions(
         goal[:, [0, 2]] += correction[frames]
         l1 = np.linalg.norm(K - H, axis=-1)
         l2 = np.linalg.norm(A - K, axis=-1)
-        reach = goal - H
-        d = np.linalg.norm(reach, axis=-1)
-        d_clamped = np.clip(d, np.abs(l1 - l2) + 1e-6, (l1 + l2) * (1 - 1e-6))
-        u_dir = reach / np.maximum(d, 1e-9)[:, None]
-        goal = H + u_dir * d_clamped[:, None]
-        pole = (K - H) - ((K - H) * u_dir).sum(-1, keepdims=True) * u_dir
-        fallback = forward[frames] - (forward[frames] * u_dir).sum(-1, keepdims=True) * u_dir
-        straight = np.linalg.norm(pole, axis=-1) < 1e-4
-        pole = normalize(np.where(straight[:, None], fallback, pole))
-        cos_a = np.clip((l1**2 + d_clamped**2 - l2**2) / (2 * l1 * d_clamped), -1.0, 1.0)
-        sin_a = np.sqrt(1 - cos_a**2)
-        P[frames, knee] = H + l1[:, None] * (cos_a[:, None] * u_dir + sin_a[:, None] * pole)
+        P[frames, knee], goal = two_bone_ik(H, goal, l1, l2, K - H, forward[frames])
         shift = goal - A
         P[frames, ankle] = goal
         P[frames, toe] += shift
     return P
+
+
+def two_bone_ik(
+    hip: np.ndarray, goal: np.ndarray, l1, l2, bend: np.ndarray, fallback: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(knee, ankle) [N, 3] of a leg of bone lengths ``l1``, ``l2`` from ``hip`` towards ``goal``:
+    the ankle on the goal where the leg reaches it (else as near as it does), the knee bent towards
+    ``bend`` (a vector from the hip, e.g. to the knee it had), or ``fallback`` where the leg was
+    straight."""
+    reach = goal - hip
+    d = np.linalg.norm(reach, axis=-1)
+    d_clamped = np.clip(d, np.abs(l1 - l2) + 1e-6, (l1 + l2) * (1 - 1e-6))
+    u_dir = reach / np.maximum(d, 1e-9)[:, None]
+    ankle = hip + u_dir * d_clamped[:, None]
+    pole = bend - (bend * u_dir).sum(-1, keepdims=True) * u_dir
+    side = fallback - (fallback * u_dir).sum(-1, keepdims=True) * u_dir
+    straight = np.linalg.norm(pole, axis=-1) < 1e-4
+    pole = normalize(np.where(straight[:, None], side, pole))
+    cos_a = np.clip((l1**2 + d_clamped**2 - l2**2) / (2 * l1 * d_clamped), -1.0, 1.0)
+    sin_a = np.sqrt(1 - cos_a**2)
+    knee = hip + np.asarray(l1)[..., None] * (cos_a[:, None] * u_dir + sin_a[:, None] * pole)
+    return knee, ankle

@@ -20,7 +20,9 @@ local rotations are the generated ones exactly, so FK reproduces the generated j
 
 The pelvis bone also gets a location track: the generated mid-hip point, scaled about the first
 frame's ground point by the ratio of the rig's leg length to the motion's, plus the rig's own
-offset from its mid-hips to its root bone carried by the pelvis rotation (heading included).
+offset from its mid-hips to its root bone carried by the pelvis rotation (heading included). The
+generated floor is put where the rig stands (its object's height), raised or lowered so that the
+rig's ankles stand as high above it as they do above the rig's own soles at rest.
 
 Foot planting (core.planting) runs again on the scaled targets before the directions are matched,
 so a motion that did not come planted from core is planted on the rig too.
@@ -42,6 +44,7 @@ LEGS = planting.LEGS
 ANKLE_CONTACT_CHANNELS = planting.ANKLE_CONTACT_CHANNELS
 CONTACT_THRESHOLD = planting.CONTACT_THRESHOLD
 plant_positions = planting.plant_positions
+two_bone_ik = planting.two_bone_ik
 contact_spans = planting.contact_spans
 
 NUM_JOINTS = skeleton.NUM_JOINTS
@@ -164,6 +167,85 @@ def _zero_length_tolerance(heads: np.ndarray, mapped: dict[int, int]) -> float:
     return 1e-3 * float(np.mean(legs))
 
 
+def _reach_ankles(
+    aims: np.ndarray, targets: np.ndarray, heads: np.ndarray, mapped: dict[int, int], pelvis: np.ndarray
+) -> None:
+    """Aim each leg so that the rig's ankle lands on the target ankle: the rig's hip goes where
+    its pelvis takes it, the knee is solved by two-bone IK on the rig's own thigh and shin, bent
+    as the generated knee is. Where the rig's proportions differ from the model's, matching bone
+    directions alone would let a planted foot slide."""
+    mid_rest = 0.5 * (heads[mapped[J["left_hip"]]] + heads[mapped[J["right_hip"]]])
+    mid_target = 0.5 * (targets[:, J["left_hip"]] + targets[:, J["right_hip"]])
+    across = targets[:, J["left_hip"]] - targets[:, J["right_hip"]]
+    forward = np.cross(across, [0.0, 0.0, 1.0])  # Blender: -Y forward, left along +X
+    for hip, knee, ankle, _ in LEGS:
+        H = mid_target + (pelvis @ (heads[mapped[hip]] - mid_rest)[:, None])[..., 0]
+        l1 = float(np.linalg.norm(heads[mapped[knee]] - heads[mapped[hip]]))
+        l2 = float(np.linalg.norm(heads[mapped[ankle]] - heads[mapped[knee]]))
+        bend = targets[:, knee] - targets[:, hip]
+        aims[:, hip] = H
+        aims[:, knee], aims[:, ankle] = two_bone_ik(H, targets[:, ankle], l1, l2, bend, forward)
+
+
+def _foot_bones(rest: RestPose, mapped: dict[int, int]) -> list[list[int]]:
+    """Per leg, the rig's ankle bone and every bone below it (toes, toe ends, helpers)."""
+    out = []
+    for _, _, ankle, _ in LEGS:
+        bones, frontier = {mapped[ankle]}, {mapped[ankle]}
+        while frontier:
+            frontier = {b for b, p in enumerate(rest.parents) if p in frontier}
+            bones |= frontier
+        out.append(sorted(bones))
+    return out
+
+
+def _floor_lift(rest: RestPose, heads_w, tails_w, mapped: dict[int, int], D, targets, motion) -> float:
+    """The height to add to the whole body so that the rig stands on its floor: the floor is
+    where the rig stands (its object's height); on the frames a foot is down, the lowest point of
+    the rig's own foot bones, posed and hung from the generated ankle (before planting, whose
+    stretched legs may lift it), sits (on the median frame) as
+    high above it as it does above the rig's soles at rest. The rig's foot shape (ankle height,
+    toe length) is not the model's, so it is measured on the rig."""
+    owner = {b: j for j, b in mapped.items()}
+    lowest, rest_lowest = [], []
+    for (_, _, ankle, _), bones in zip(LEGS, _foot_bones(rest, mapped), strict=True):
+        heads = {ankle: targets[:, ankle, 2]}
+        points = []
+        for b in bones:  # parents before children (Blender lists bones so)
+            up = b
+            while up not in owner:
+                up = rest.parents[up]
+            j = owner[up]
+            if j not in heads:
+                p = _mapped_parent(j, mapped)
+                heads[j] = heads[p] + (D[p] @ (heads_w[mapped[j]] - heads_w[mapped[p]]))[:, 2]
+            for x in (heads_w[b], tails_w[b]):
+                points.append(heads[j] + (D[j] @ (x - heads_w[mapped[j]]))[:, 2])
+        lowest.append(np.min(points, axis=0))
+        rest_lowest.append(min(heads_w[bones, 2].min(), tails_w[bones, 2].min()))
+    clearance = min(rest_lowest) - _rest_sole(rest, heads_w, tails_w, mapped)
+    lowest = np.stack(lowest, -1)
+    contacts = getattr(motion, "contacts", None)
+    down = None
+    if contacts is not None:
+        c = np.asarray(contacts)[: len(lowest)]
+        down = np.stack([c[:, ch] > CONTACT_THRESHOLD for ch in ANKLE_CONTACT_CHANNELS], -1)
+        lowest = lowest[: len(down)]
+    on_floor = lowest[down] if down is not None and down.any() else np.percentile(lowest.min(-1), 10.0)
+    return float(rest.world[2, 3] + clearance - np.median(on_floor))
+
+
+def _rest_sole(rest: RestPose, heads_w: np.ndarray, tails_w: np.ndarray, mapped: dict[int, int]) -> float:
+    """World height of the rig's soles at rest: the lowest point of its foot bones, or the
+    object's origin where the rest feet stand just above it (a skinned rig's toe joints sit a
+    little above the mesh's soles, and it stands on its origin)."""
+    feet = sorted(b for bones in _foot_bones(rest, mapped) for b in bones)
+    lowest = float(min(heads_w[feet, 2].min(), tails_w[feet, 2].min()))
+    origin = float(rest.world[2, 3])
+    legs = np.mean([np.linalg.norm(heads_w[mapped[a]] - heads_w[mapped[h]]) for h, _, a, _ in LEGS])
+    return origin if 0.0 <= lowest - origin <= 0.05 * legs else lowest
+
+
 def _check_hierarchy(rest: RestPose, mapped: dict[int, int]) -> None:
     """BoneMapError unless every mapped bone lies below the bone of its nearest mapped joint above
     (or below a constrained bone, which may follow it): the solver composes rotations down the
@@ -225,6 +307,7 @@ def solve_rest(
         scale = float(rig_leg / motion_leg)
     ground0 = positions[0, 0] * np.array([1.0, 0.0, 1.0])
     targets = (positions - ground0) * scale + ground0
+    generated_b = skeleton.model_to_blender(targets)  # before planting: where the floor is read
     if plant_feet and getattr(motion, "contacts", None) is not None:
         targets = plant_positions(targets, motion.contacts)
     targets_b = skeleton.model_to_blender(targets)  # [F, 22, 3] Blender world
@@ -238,6 +321,7 @@ def solve_rest(
     Dm = M2B @ W @ M2B.T
 
     eye = np.broadcast_to(np.eye(3), (F, 3, 3))
+    aims = targets_b.copy()  # where each bone points: the targets, the legs' IK knees and ankles
     Q: dict[int, np.ndarray] = {}
     D: dict[int, np.ndarray] = {}
     E: dict[int, np.ndarray] = {}  # D (Dm Q)^T: the correction carried to the children
@@ -260,6 +344,8 @@ def solve_rest(
                 targets_b[:, primary] - targets_b[:, j], targets_b[:, left] - targets_b[:, right]
             )
             D[j] = target_frame @ rest_frame.T
+            if j == J["pelvis"] and plant_feet:
+                _reach_ankles(aims, targets_b, heads_w, mapped, D[j])
         else:
             if children:
                 # Chain bone: point at the nearest mapped joint below.
@@ -276,7 +362,7 @@ def solve_rest(
             Q[j] = rotations.shortest_arc(Q_parent @ rest_dir, canon_dir) @ Q_parent
             guess = E_parent @ Dm[:, j] @ Q[j]
             if children:
-                swing = rotations.shortest_arc(guess @ rest_dir, targets_b[:, child] - targets_b[:, j])
+                swing = rotations.shortest_arc(guess @ rest_dir, aims[:, child] - aims[:, j])
                 D[j] = swing @ guess
             else:
                 D[j] = guess
@@ -298,6 +384,7 @@ def solve_rest(
     mid_target = 0.5 * (targets_b[:, lhip] + targets_b[:, rhip])
     mid_rest = 0.5 * (head(lhip) + head(rhip))
     root_world = mid_target + D[pelvis] @ (heads_w[root] - mid_rest)
+    root_world[:, 2] += _floor_lift(rest, heads_w, tails_w, mapped, D, generated_b, motion)
     world_inv = np.linalg.inv(rest.world)
     root_arm = root_world @ world_inv[:3, :3].T + world_inv[:3, 3]
     location = (root_arm - rest.heads[root]) @ rest.matrices[root]  # B^T (x - head) per row

@@ -122,7 +122,8 @@ def test_own_rig_follows_its_object_transform():
     channels = retarget.solve(obj, motion, bone_maps.detect_bone_map(obj), plant_feet=False)
     keyframes.write_action(obj, channels, "Moved", 1, 30)
     heads = posed_heads(obj, JOINT_NAMES, 21)
-    np.testing.assert_allclose(heads, model_to_blender(motion.positions[20]), atol=0.01)
+    # The floor is where the rig stands: the generated motion is lifted by the object's height.
+    np.testing.assert_allclose(heads, model_to_blender(motion.positions[20]) + [0.0, 0.0, 0.5], atol=0.01)
 
 
 # -- other rigs -----------------------------------------------------------------------------------------
@@ -162,11 +163,17 @@ def test_bvh_imported_bandai_rig_bone_directions_match(tmp_path):
     # The importer's take stays in the file; the bones kept their rotation mode.
     assert imported.use_fake_user and obj.animation_data.action == action
     assert obj.pose.bones["Hips"].rotation_mode == "ZXY"
-    # The pelvis lands on the scaled generated mid-hips point.
-    hips = posed_heads(obj, ["UpperLeg_L", "UpperLeg_R"], 31).mean(axis=0)
+    # The pelvis lands on the scaled generated mid-hips point, raised or lowered by one height
+    # for the whole clip (the rig's feet on the floor).
     ground0 = motion.positions[0, 0] * [1.0, 0.0, 1.0]
-    mid = 0.5 * (motion.positions[30, 1] + motion.positions[30, 2])
-    np.testing.assert_allclose(hips, model_to_blender((mid - ground0) * channels.scale + ground0), atol=0.01)
+    lifts = []
+    for f in (10, 30, 50):
+        hips = posed_heads(obj, ["UpperLeg_L", "UpperLeg_R"], 1 + f).mean(axis=0)
+        mid = 0.5 * (motion.positions[f, 1] + motion.positions[f, 2])
+        want = model_to_blender((mid - ground0) * channels.scale + ground0)
+        np.testing.assert_allclose(hips[:2], want[:2], atol=0.01)
+        lifts.append(hips[2] - want[2])
+    assert np.ptp(lifts) < 0.005
 
 
 # Canonical joint pairs whose directions a CMU rig has as two distinct points (its LowerBack, Neck
