@@ -22,7 +22,7 @@ from .model.checkpoint import Checkpoint, load_checkpoint
 from .model.control import ControlSignal, Spacing, explicit_guidance
 from .model.implicit import hint_from_signal
 from .model.precision import PRECISIONS, resolve
-from .model.sampler import ddim_sample, guided_denoiser, guided_denoiser_unbatched
+from .model.sampler import ddim_sample, guided_denoiser
 from .rotations import y_rotation
 from .scene import (
     MAX_SECONDS,
@@ -153,6 +153,12 @@ def _world(placement: Placement | None) -> tuple[np.ndarray, np.ndarray]:
 class Generator:
     """A loaded checkpoint plus the text encoder; thread-safe to call from a worker thread."""
 
+    # How each step's guided prediction is made (both halves of classifier-free guidance in one
+    # batch), and the autograd mode sampling runs in. A subclass may choose others: the naive
+    # baseline of core.tools.bench does.
+    guide = staticmethod(guided_denoiser)
+    sampling_mode = staticmethod(torch.inference_mode)
+
     def __init__(self, checkpoint: str | Path | None = None, device: str = "cpu"):
         self.path = Path(checkpoint) if checkpoint else default_checkpoint()
         self.checkpoint: Checkpoint = load_checkpoint(self.path, device=device)
@@ -162,9 +168,6 @@ class Generator:
         self.normalizer = motion.Normalizer(self.checkpoint.mean, self.checkpoint.std)
         self.encoder = get_encoder()
         self.lock = threading.Lock()
-        # The benchmark's naive baseline turns these off: two guidance passes, autograd bookkeeping.
-        self.batched_guidance = True
-        self.inference_mode = True
 
     def model_in(self, dtype: torch.dtype):
         """The model with its weights in ``dtype`` (a copy, kept for later requests)."""
@@ -222,8 +225,7 @@ class Generator:
                 }
             return self.model_in(dtype)(x.to(dtype), t, text.to(dtype), **casts[dtype]).float()
 
-        guide = guided_denoiser if self.batched_guidance else guided_denoiser_unbatched
-        denoise = guide(run, text, settings.guidance_scale, **kwargs)
+        denoise = self.guide(run, text, settings.guidance_scale, **kwargs)
         gen = torch.Generator().manual_seed(int(seed))
         noise = torch.randn(1, T, layout.FEATURE_DIM, generator=gen)
         steer = signal if settings.explicit_control else None
@@ -247,7 +249,7 @@ class Generator:
                 x0 = self._reconciled(x0)
             return guidance(x0, step, t) if guidance is not None else x0
 
-        with torch.inference_mode(self.inference_mode):
+        with self.sampling_mode():
             x0 = ddim_sample(
                 denoise,
                 self.model.schedule,
@@ -273,6 +275,10 @@ class Generator:
         cancel: CancelFlag | None = None,
     ) -> list[PersonMotion]:
         validate(request)
+        return self._generate_valid(request, progress, cancel)
+
+    def _generate_valid(self, request: SceneRequest, progress, cancel) -> list[PersonMotion]:
+        """:meth:`generate` of a request :func:`validate` has accepted."""
         s = request.settings
         people = request.people
         R_world, t_world = _world(people[0].placement)
@@ -366,17 +372,33 @@ class Generator:
         )
 
 
-_GENERATORS: dict[str, Generator] = {}
-_GENERATORS_LOCK = threading.Lock()
+class GeneratorCache:
+    """Loaded models by checkpoint path. Loading one takes seconds and its memory, so the runs of
+    one process (the add-on's Generate presses, a script's scenes) share :data:`GENERATORS`;
+    :meth:`clear` lets them go, so the next run reads the checkpoint files again."""
+
+    def __init__(self):
+        self._generators: dict[str, Generator] = {}
+        self._lock = threading.Lock()
+
+    def get(self, checkpoint: str | Path | None = None) -> Generator:
+        key = str(Path(checkpoint).resolve()) if checkpoint else str(default_checkpoint())
+        with self._lock:
+            if key not in self._generators:
+                self._generators[key] = Generator(checkpoint)
+            return self._generators[key]
+
+    def clear(self) -> None:
+        with self._lock:
+            self._generators.clear()
+
+
+GENERATORS = GeneratorCache()
 
 
 def get_generator(checkpoint: str | Path | None = None) -> Generator:
-    """One loaded model per checkpoint path, shared by every caller in the process."""
-    key = str(Path(checkpoint).resolve()) if checkpoint else str(default_checkpoint())
-    with _GENERATORS_LOCK:
-        if key not in _GENERATORS:
-            _GENERATORS[key] = Generator(checkpoint)
-        return _GENERATORS[key]
+    """The process's model for ``checkpoint`` (the default when None), loaded on first use."""
+    return GENERATORS.get(checkpoint)
 
 
 def generate_scene(
@@ -385,6 +407,7 @@ def generate_scene(
     progress: ProgressCallback | None = None,
     cancel: CancelFlag | None = None,
 ) -> list[PersonMotion]:
-    """Generate every person of ``request``; see core.scene for the types and errors."""
-    validate(request)
-    return get_generator(checkpoint).generate(request, progress, cancel)
+    """Generate every person of ``request``; see core.scene for the types and errors. The model
+    stays loaded for the next call (:data:`GENERATORS`)."""
+    validate(request)  # before the model loads: a request that cannot run fails at once
+    return get_generator(checkpoint)._generate_valid(request, progress, cancel)

@@ -380,7 +380,8 @@ def generate(args: argparse.Namespace) -> dict:
     plan = scene_run.build_plan(scene)
     plan.request.settings.precision = args.precision
     scene_run.check_request(plan, args.checkpoint)
-    motions = scene_run.run(plan, args.checkpoint, args.threads, progress=_progress)
+    scene_run.use_threads(args.threads)
+    motions = scene_run.run(plan, args.checkpoint, progress=_progress)
     summary = scene_run.apply(bpy.context, plan, motions)
     armatures = [item.target for item in scene.freemotion.characters]
     scene.frame_start = 1

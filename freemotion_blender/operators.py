@@ -55,8 +55,9 @@ class Job:
 
     def _run(self) -> None:
         try:
+            scene_run.use_threads(self.threads)
             self.motions = scene_run.run(
-                self.plan, self.checkpoint, self.threads, self._on_progress, self.cancel_event.is_set
+                self.plan, self.checkpoint, self._on_progress, self.cancel_event.is_set
             )
         except Exception as exc:
             self.cancelled = isinstance(exc, core_scene.Cancelled)
@@ -145,9 +146,8 @@ class FREEMOTION_OT_generate(bpy.types.Operator):
             return self._fail(context, plan)
         _set_status(context, "Generating…")
         try:
-            motions = scene_run.run(
-                plan, preferences.checkpoint(context), preferences.cpu_threads(context), None, None
-            )
+            scene_run.use_threads(preferences.cpu_threads(context))
+            motions = scene_run.run(plan, preferences.checkpoint(context))
         except Exception as exc:
             return self._fail(context, describe(exc, "Generation"))
         return self._apply(context, plan, motions)

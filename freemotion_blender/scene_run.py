@@ -243,12 +243,17 @@ def check_request(plan: Plan, checkpoint: str | Path | None = None) -> None:
             )
 
 
-def run(plan: Plan, checkpoint=None, threads: int = 0, progress=None, cancel=None) -> list:
-    """Generate every person of the plan (no bpy; safe on a worker thread)."""
+def use_threads(threads: int) -> None:
+    """Let torch compute on ``threads`` CPU threads from now on, in the whole process (0: leave
+    torch's choice). The callers (the operator, the command line) set it, not :func:`run`."""
     if threads > 0:
         import torch
 
         torch.set_num_threads(threads)
+
+
+def run(plan: Plan, checkpoint=None, progress=None, cancel=None) -> list:
+    """Generate every person of the plan (no bpy; safe on a worker thread)."""
     generate = load("generate")
     return generate.generate_scene(plan.request, checkpoint, progress=progress, cancel=cancel)
 

@@ -271,3 +271,38 @@ def test_bounded_conditioning_still_keeps_everyone_apart(tiny_checkpoint, monkey
     monkeypatch.setattr(generate.Spacing, "from_features", staticmethod(spacing))
     generate.generate_scene(request(4, max_conditions=1), tiny_checkpoint)
     assert read == [0, 1, 1, 1] and kept == [0, 1, 2, 3]
+
+
+def test_validate_runs_once_per_request(tiny_checkpoint, monkeypatch):
+    calls = []
+    checked = generate.validate
+    monkeypatch.setattr(generate, "validate", lambda r: (calls.append(r), checked(r)))
+    generate.generate_scene(request(1), tiny_checkpoint)
+    assert len(calls) == 1
+    generate.get_generator(tiny_checkpoint).generate(request(1))
+    assert len(calls) == 2
+
+
+def test_one_loaded_model_per_checkpoint_until_the_cache_is_cleared(tiny_checkpoint):
+    first = generate.get_generator(tiny_checkpoint)
+    assert generate.get_generator(tiny_checkpoint) is first
+    generate.GENERATORS.clear()
+    again = generate.get_generator(tiny_checkpoint)
+    assert again is not first and generate.get_generator(tiny_checkpoint) is again
+
+
+def test_the_bench_baseline_samples_the_same_motion_the_slow_way(tiny_checkpoint):
+    """core.tools.bench's naive baseline (two guidance passes, autograd on) is the same sampler."""
+    import torch
+
+    from core.tools.bench import NaiveBaseline
+
+    gen = generate.get_generator(tiny_checkpoint)
+    req = request(2, precision="float32")
+    fast = gen.generate(req)
+    seen = []
+    baseline = NaiveBaseline(gen)
+    slow = baseline.generate(req, progress=lambda *a: seen.append(torch.is_inference_mode_enabled()))
+    assert seen and not any(seen)
+    for a, b in zip(fast, slow, strict=True):
+        assert np.allclose(a.positions, b.positions, atol=1e-4)

@@ -14,6 +14,7 @@ process's peak memory; ``--everyone`` adds the same crowds conditioned on everyo
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import resource
 import sys
@@ -26,6 +27,7 @@ from .. import layout
 from ..crowd import CrowdLayout, facings, positions
 from ..generate import Generator, default_checkpoint
 from ..model.precision import PRECISIONS, resolve
+from ..model.sampler import guided_denoiser_unbatched
 from ..scene import PersonSpec, Placement, SamplerSettings, SceneRequest
 
 PROMPTS = (
@@ -45,6 +47,17 @@ def matmul_peak(dtype: torch.dtype = torch.float32, n: int = 1024, repeats: int 
         a @ b
         best = min(best, time.perf_counter() - t)
     return 2 * n**3 / best / 1e9
+
+
+class NaiveBaseline(Generator):
+    """What the speed-up is measured against: two guidance passes a step and autograd's
+    bookkeeping (no inference mode), run in float32 on the model ``gen`` has loaded."""
+
+    guide = staticmethod(guided_denoiser_unbatched)
+    sampling_mode = staticmethod(contextlib.nullcontext)
+
+    def __init__(self, gen: Generator):  # shares gen's weights, caches and lock
+        self.__dict__ = gen.__dict__
 
 
 def run_scene(gen: Generator, people: int, seconds: float, steps: int, precision: str) -> list[float]:
@@ -172,9 +185,7 @@ def main(argv=None) -> int:
     for n in args.people:
         fast = run_scene(gen, n, args.seconds, args.steps, args.precision)
         full = fast if dtype == torch.float32 else run_scene(gen, n, args.seconds, args.steps, "float32")
-        gen.batched_guidance = gen.inference_mode = False
-        slow = run_scene(gen, n, args.seconds, args.steps, "float32")
-        gen.batched_guidance = gen.inference_mode = True
+        slow = run_scene(NaiveBaseline(gen), n, args.seconds, args.steps, "float32")
         ratios = " ".join(f"{f / fast[0]:.2f}" for f in fast)
         print(
             f"{n:>6} {sum(fast):>8.2f} {sum(fast) / n:>13.2f} {sum(full):>10.2f} {sum(slow):>11.2f} "
