@@ -39,11 +39,11 @@ EXCLUDED_CORE = {
     "data",
     "training.py",
     "training_state.py",
-    "strict_config.py",
     "gestures.py",
     "integrity.py",
     "joint_maps.py",
     "provenance.py",
+    "flops.py",
 }
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 

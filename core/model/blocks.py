@@ -89,7 +89,7 @@ def _explicit_attention(q, k, v, keep: torch.Tensor | None) -> torch.Tensor:
     """softmax(q·kᵀ/√d)·v as two batched matmuls, for bfloat16 training on a CPU.
 
     Why: there torch's fused CPU kernel runs its backward pass at a fraction of the AMX matmul speed
-    (2.6x slower forward + backward at the training shapes, measured by ``python -m core.bench
+    (2.6x slower forward + backward at the training shapes, measured by ``python -m core.tools.bench
     --train``). The attention weights are not dropped out on this path: a CPU draws about 100 M
     random numbers a second, so dropping [B, H, N, N] weights cost more than the attention itself;
     the feed-forward dropout stays."""

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields, replace
 
+from ..strict_config import strict_fields
+
 # Reference §2.8; "simple" is the masked MSE on normalised features.
 DEFAULT_LOSS_WEIGHTS = {
     "simple": 1.0,
@@ -103,8 +105,5 @@ class ModelConfig:
     def from_dict(cls, d: dict) -> ModelConfig:
         """Strict: every field must be present and no other, so a config of another version is caught;
         only the ``LATER_FIELDS`` may be missing (older checkpoints), and then take their defaults."""
-        names = {f.name for f in fields(cls)}
-        missing, unknown = sorted(names - set(d) - set(LATER_FIELDS)), sorted(set(d) - names)
-        if missing or unknown:
-            raise ValueError(f"model config does not match: missing {missing}, unknown {unknown}")
+        d = strict_fields(cls, d, "model config", later=LATER_FIELDS)
         return cls(**{k: (dict(v) if k == "loss_weights" else v) for k, v in d.items()})

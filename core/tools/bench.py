@@ -25,6 +25,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from .. import layout
 from ..crowd import CrowdLayout, facings, positions
+from ..flops import matmul_peak
 from ..generate import Generator, default_checkpoint
 from ..model.precision import PRECISIONS, resolve
 from ..model.sampler import guided_denoiser_unbatched
@@ -36,17 +37,6 @@ PROMPTS = (
     "a person claps",
     "a person bows",
 )
-
-
-def matmul_peak(dtype: torch.dtype = torch.float32, n: int = 1024, repeats: int = 20) -> float:
-    """GFLOP/s of a square matmul, the best of a few runs."""
-    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
-    best = float("inf")
-    for _ in range(repeats):
-        t = time.perf_counter()
-        a @ b
-        best = min(best, time.perf_counter() - t)
-    return 2 * n**3 / best / 1e9
 
 
 class NaiveBaseline(Generator):

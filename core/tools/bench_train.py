@@ -20,9 +20,9 @@ import numpy as np
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from ..flops import matmul_peak
 from ..model.blocks import MultiHeadAttention
 from ..training import Trainer, parse_args
-from .bench import matmul_peak
 
 PHASES = ("batch", "text", "forward", "losses", "backward", "optimiser", "EMA")
 
