@@ -164,3 +164,32 @@ def test_read_id_list_strips_lines(tmp_path):
     path = tmp_path / "ids.txt"
     path.write_bytes(b"a1\r\n b2 \n\nc3")
     assert ih.read_id_list(path) == {"a1", "b2", "c3"}
+
+
+def test_the_builder_reads_an_interhuman_root_as_a_source(dataset, tmp_path):
+    """``python -m core.tools.data build --interhuman``: every kept pair, in the split its lists
+    give it, with its texts, and the two people as far apart as in the files."""
+    from core import motion
+    from core.data.cache import Cache
+    from core.tools.data import main
+
+    root, layout, arrays = dataset
+    out = tmp_path / "cache"
+    assert main(["build", "--interhuman", str(root), "--out", str(out), "--workers", "1"]) == 0
+    cache = Cache.load(out)
+    clips = {c.id: c for c in cache.manifest.clips}
+    assert sorted(clips) == ["interhuman_1001", "interhuman_1002", "interhuman_1005", "interhuman_2001"]
+    assert {k: c.split for k, c in clips.items()} == {
+        "interhuman_1001": "train",
+        "interhuman_1002": "train",
+        "interhuman_1005": "train",
+        "interhuman_2001": "val",
+    }
+    c = clips["interhuman_1005"]
+    assert c.is_pair and c.frames == 24 and c.interaction_texts == _annots("1005")
+    own = layout == "freemotion"
+    assert c.texts == ([f"person 1 of 1005 waves, line {i}" for i in range(3)] if own else _annots("1005"))
+    a, b = (motion.positions_from_features(cache.clip(c, partner)) for partner in (False, True))
+    apart = np.linalg.norm(a[:, 0, [0, 2]] - b[:, 0, [0, 2]], axis=-1)
+    z_up = arrays["1005", "person1"][:24, :2] - arrays["1005", "person2"][:24, :2]
+    np.testing.assert_allclose(apart, np.linalg.norm(z_up, axis=-1), atol=1e-4)

@@ -17,7 +17,7 @@ import numpy as np
 from safetensors.numpy import load_file, save_file
 
 from .. import bvh, joint_maps, layout, motion
-from . import captions
+from . import captions, interhuman
 from .cache import ClipEntry, Manifest, SyntheticPair
 from .sources import RawClip
 
@@ -47,10 +47,11 @@ def assign_splits(clips: list[ClipEntry]) -> None:
     a hash of their id; the first 5 % (at least one) are test, the next 5 % (at least one) val.
     Sources with fewer than five clips go to train whole. Clips of one ``digest`` (identical
     motion) that would fall into different splits all go to train, so no copy of a held-out clip
-    is trained on."""
+    is trained on. A clip whose source gave it a split (InterHuman's lists) keeps it."""
     by_source: dict[str, list[ClipEntry]] = {}
     for c in clips:
-        by_source.setdefault(c.source, []).append(c)
+        if c.split is None:
+            by_source.setdefault(c.source, []).append(c)
     for group in by_source.values():
         group.sort(key=lambda c: _rank(c.id))
         n = len(group)
@@ -78,7 +79,13 @@ def load_positions(
 ) -> np.ndarray:
     """Any BVH -> [T, 22, 3] metres, Y up, 30 fps (resampled by time). Files of unknown unit are
     scaled to a standing height of ``joint_maps.DEFAULT_HEIGHT``. ``frame_time`` overrides the
-    file's header. A file holding NaN or infinite values is refused."""
+    file's header. A file holding NaN or infinite values is refused. An InterHuman ``.npy`` is read
+    as it is (the 22 joints, 30 fps)."""
+    if Path(path).suffix == ".npy":
+        positions = interhuman.load_person(path)[0][skip_frames:].astype(np.float64)
+        if not np.isfinite(positions).all():
+            raise ValueError(f"{Path(path).name}: it holds NaN or infinite positions")
+        return positions
     clip = bvh.read(path, frame_time=frame_time)
     if not np.isfinite(clip.motion).all():
         bad = int((~np.isfinite(clip.motion)).any(axis=1).sum())
@@ -229,6 +236,7 @@ def build(
             synthetic=False,
             # Identical motions (one file copied under two names) must share a split.
             digest=hashlib.sha1(np.ascontiguousarray(feats).tobytes()).hexdigest()[:16],
+            split=raw.split,
         )
         if raw.source == "bandai-namco":
             entry.content = raw.clip_id.split("_")[1]

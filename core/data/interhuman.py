@@ -1,4 +1,5 @@
-"""Reader for the InterHuman dataset layout (reference §1.1), so a user who has it can train on it.
+"""Reader for the InterHuman dataset layout (reference §1.1), so a user who has it can train on it
+(``python -m core.tools.data build --interhuman DIR``; ``core.data.sources.interhuman_source``).
 
 Two layouts are accepted: FreeMotion's (split files in ``root/split/``) and InterGen's (split files
 directly in ``root``). Under ``root``::
@@ -95,6 +96,21 @@ def _swap_part(path: Path, old: str, new: str | None) -> Path:
     return Path(*[p for p in parts if p is not None])
 
 
+def clip_texts(files: ClipFiles) -> tuple[list[str], list[str] | None, list[str] | None]:
+    """(interaction texts, person 1's, person 2's) of a clip: lines empty in any of the files
+    dropped; the per-person ones None when the clip has none or they are not line-aligned."""
+    texts = read_texts(files.annots)
+    text1 = read_texts(files.text1) if files.text1 else None
+    text2 = read_texts(files.text2) if files.text2 else None
+    if text1 is not None and not (len(text1) == len(text2) == len(texts)):
+        text1 = text2 = None  # not line-aligned: per-person texts would pair with wrong lines
+    keep = [i for i, t in enumerate(texts) if t and (text1 is None or (text1[i] and text2[i]))]
+    texts = [texts[i] for i in keep]
+    if text1 is not None:
+        text1, text2 = [text1[i] for i in keep], [text2[i] for i in keep]
+    return texts, text1, text2
+
+
 class InterHumanIndex:
     """The clips of one split of an InterHuman root, as files; items load the arrays and texts.
 
@@ -182,15 +198,7 @@ class InterHumanIndex:
     def _load(files: ClipFiles) -> InterHumanClip:
         p1, p2 = load_person(files.person1), load_person(files.person2)
         n = min(p1[0].shape[0], p2[0].shape[0])  # both persons of a clip have the same length
-        texts = read_texts(files.annots)
-        text1 = read_texts(files.text1) if files.text1 else None
-        text2 = read_texts(files.text2) if files.text2 else None
-        if text1 is not None and not (len(text1) == len(text2) == len(texts)):
-            text1 = text2 = None  # not line-aligned: per-person texts would pair with wrong lines
-        keep = [i for i, t in enumerate(texts) if t and (text1 is None or (text1[i] and text2[i]))]
-        texts = [texts[i] for i in keep]
-        if text1 is not None:
-            text1, text2 = [text1[i] for i in keep], [text2[i] for i in keep]
+        texts, text1, text2 = clip_texts(files)
         return InterHumanClip(
             files.id,
             Person(p1[0][:n], p1[1][:n]),

@@ -11,7 +11,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from . import captions
+from . import captions, interhuman
 
 BANDAI_LICENCE = "CC BY-NC 4.0, (c) Bandai Namco Research Inc. (Bandai-Namco-Research-Motiondataset)"
 CMU_LICENCE = (
@@ -32,6 +32,7 @@ class RawClip:
     partner: Path | None = None  # the other person's file, for synchronised two-person captures
     partner_texts: list[str] = field(default_factory=list)
     interaction_texts: list[str] = field(default_factory=list)
+    split: str | None = None  # the source's own split; None: the builder assigns one
 
 
 def bandai_source(root: Path) -> list[RawClip]:
@@ -85,6 +86,38 @@ def salsa_source(root: Path) -> list[RawClip]:
                 interaction_texts=captions.salsa_interaction_captions(),
             )
         )
+    return clips
+
+
+def interhuman_source(root: Path, licence: str = "as given by the user") -> list[RawClip]:
+    """The synchronised pairs of an InterHuman root (either layout), each in the split its lists
+    put it in. Each person's texts are its own descriptions where the root has them (FreeMotion's
+    ``separate_annots``), else the interaction descriptions, which say what both people do."""
+    clips = []
+    for split in ("train", "val", "test"):
+        try:
+            index = interhuman.InterHumanIndex(root, split)
+        except FileNotFoundError:
+            if split == "train":
+                raise
+            continue
+        for files in index.clips:
+            texts, text1, text2 = interhuman.clip_texts(files)
+            if not texts:
+                continue
+            clips.append(
+                RawClip(
+                    f"interhuman_{files.id}",
+                    "interhuman",
+                    files.person1,
+                    text1 or texts,
+                    licence,
+                    partner=files.person2,
+                    partner_texts=text2 or texts,
+                    interaction_texts=texts,
+                    split=split,
+                )
+            )
     return clips
 
 

@@ -63,7 +63,14 @@ def main(argv: list[str] | None = None) -> int:
     b = sub.add_parser("build", help="read the BVH sources and write (or resume) the cache")
     b.add_argument("--data", type=Path, default=DEFAULT_DATA, help="the shared data folder (../shared/data)")
     b.add_argument("--folder", type=Path, help="instead, any folder of .bvh/.bvh.gz files of your own")
-    b.add_argument("--licence", default="as given by the user", help="licence recorded for --folder clips")
+    b.add_argument(
+        "--interhuman", type=Path, help="instead (or with --folder), an InterHuman root (either layout)"
+    )
+    b.add_argument(
+        "--licence",
+        default="as given by the user",
+        help="licence recorded for --folder and --interhuman clips",
+    )
     b.add_argument(
         "--frame-time",
         type=float,
@@ -112,10 +119,14 @@ def main(argv: list[str] | None = None) -> int:
         if args.frame_time is not None and not (0 < args.frame_time < 1):
             print(f"error: --frame-time is seconds a frame (0..1), not {args.frame_time}", file=sys.stderr)
             return 2
-        if args.folder:
+        if args.folder or args.interhuman:
             try:
-                raws = sources.folder_source(args.folder, args.licence, args.frame_time)
-            except ValueError as exc:
+                raws = (
+                    sources.folder_source(args.folder, args.licence, args.frame_time) if args.folder else []
+                )
+                if args.interhuman:
+                    raws += sources.interhuman_source(args.interhuman, args.licence)
+            except (ValueError, FileNotFoundError) as exc:
                 print(f"error: {exc}", file=sys.stderr)
                 return 2
         else:
