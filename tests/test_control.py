@@ -256,6 +256,7 @@ def train(model, batch, stats, stage: int, steps: int, lr: float, seed: int = 0)
     return terms
 
 
+@pytest.mark.slow  # about 5 s on one core
 def test_a_few_stage_three_steps_teach_the_branch_to_meet_the_hint():
     torch.manual_seed(0)
     config = ModelConfig.tiny(control_branch=True, dropout=0.0)
