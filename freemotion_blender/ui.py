@@ -9,12 +9,23 @@ from __future__ import annotations
 import bpy
 from bpy.props import EnumProperty
 
-from . import preferences, properties
+from . import bone_maps, preferences, properties
 from .operators import FREEMOTION_OT_cancel, FREEMOTION_OT_generate, FREEMOTION_OT_remove_unused_actions
 
 
 def _settings(context):
     return context.scene.freemotion
+
+
+def rig_status(armature, bone_map_file: str = "") -> tuple[str, str]:
+    """(text, icon) of the character box's line about its rig: the bone map file it names, or the
+    preset the retargeter detects on it (the detection Generate runs), or that none fits."""
+    if bone_map_file.strip():
+        return f"Bone map: {bpy.path.basename(bone_map_file.strip())}", "FILE"
+    try:
+        return f"Rig: {bone_maps.detect_bone_map(armature).label}", "ARMATURE_DATA"
+    except bone_maps.BoneMapError:
+        return "Rig: not recognised; give it a bone map", "ERROR"
 
 
 def unique_name(characters, base: str, skip=None) -> str:
@@ -198,6 +209,8 @@ class FREEMOTION_PT_main(bpy.types.Panel):
             if item.target is None:
                 box.label(text="A new rig will be created", icon="INFO")
             else:
+                text, icon = rig_status(item.target, item.bone_map_file)
+                box.label(text=text, icon=icon)
                 box.prop(item, "bone_map_file")
             box.prop(item, "path")
             box.prop(item, "waypoints")

@@ -428,3 +428,26 @@ def test_generated_rigify_rig_is_driven_through_its_fk_controls():
     worst = direction_errors(obj, motion, org, step=13)
     worst.pop("ORG-spine up")  # spine.001, below the torso pivot, is composed through (see bone_maps)
     assert max(worst.values()) < 5.0, sorted(worst.items(), key=lambda kv: -kv[1])[:3]
+
+
+def test_the_panel_names_the_rig_preset_the_retargeter_detects(tmp_path):
+    """The character box's rig line (ui.rig_status) for a rig of each kind, an unknown rig, and a
+    character that names its own bone map file."""
+    from addon_rigs import mixamo_rig
+
+    from freemotion_blender import ui
+
+    own = rig.create_rig("Own")
+    assert ui.rig_status(own) == ("Rig: FreeMotion rig", "ARMATURE_DATA")
+    assert ui.rig_status(mixamo_rig()) == ("Rig: Mixamo", "ARMATURE_DATA")
+    addon_utils.enable("io_anim_bvh", default_set=True)
+    assert bpy.ops.import_anim.bvh(filepath=str(write_cmu_bvh(tmp_path / "c.bvh")), global_scale=0.056) == {
+        "FINISHED"
+    }
+    cmu = bpy.context.object
+    assert ui.rig_status(cmu) == (f"Rig: {bone_maps.detect_bone_map(cmu).label}", "ARMATURE_DATA")
+    assert ui.rig_status(cmu)[0] == "Rig: CMU BVH"
+    unknown = _armature([("Root", None), ("Thigh.L", "Root"), ("Shin.L", "Thigh.L")])
+    text, icon = ui.rig_status(unknown)
+    assert icon == "ERROR" and "not recognised" in text
+    assert ui.rig_status(unknown, "//maps/my_rig.json ") == ("Bone map: my_rig.json", "FILE")
