@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from . import layout, motion, planting
+from . import layout, motion, planting, sequence
 from .conditioning import nearest_people, pelvis_ground
 from .model.checkpoint import Checkpoint, load_checkpoint
 from .model.control import ControlSignal, Spacing, explicit_guidance
@@ -26,12 +26,13 @@ from .model.sampler import ddim_sample, guided_denoiser
 from .rotations import y_rotation
 from .scene import (
     MAX_SECONDS,
+    MAX_SEQUENCE_SECONDS,
     MIN_SECONDS,
+    Action,
     CancelFlag,
     Cancelled,
     InvalidInput,
     PersonMotion,
-    PersonSpec,
     Placement,
     ProgressCallback,
     SamplerSettings,
@@ -44,6 +45,7 @@ WEIGHTS = Path(__file__).resolve().parent / "weights"
 DEFAULT_NAME = "freemotion_default"
 MIN_FRAMES = int(MIN_SECONDS * layout.FPS)
 MAX_FRAMES = int(MAX_SECONDS * layout.FPS)
+MAX_NEXT_FRAMES = MAX_FRAMES - sequence.OVERLAP  # a next action's clip also holds the overlap
 FULL_PRECISION_BELOW = 1  # diffusion index under which the denoiser runs in float32: the final step
 
 
@@ -123,13 +125,27 @@ def validate(request: SceneRequest) -> None:
             )
         if p.seed is not None:
             _integer(p.seed, f"Character {k}: the seed", 0, MAX_SEED)
+        for i, action in enumerate(p.then, 2):
+            what = f"Character {k}, action {i}"
+            if not isinstance(action, Action):
+                raise InvalidInput(f"{what}: an action must be an Action(text, frames), not {action!r}.")
+            if not isinstance(action.text, str) or not action.text.strip():
+                raise InvalidInput(f"{what} has no prompt: type what they should do.")
+            _integer(action.frames, f"{what}: the length in frames", MIN_FRAMES, MAX_NEXT_FRAMES)
+        if p.total_frames > MAX_SEQUENCE_SECONDS * layout.FPS:
+            raise InvalidInput(
+                f"Character {k}: its actions last {p.total_frames / layout.FPS:.0f} s together, more "
+                f"than {MAX_SEQUENCE_SECONDS:.0f} s."
+            )
         if p.placement is not None:
             for name in ("x", "z", "heading"):
                 _number(getattr(p.placement, name), f"Character {k}: the start {name}", -1e5, 1e5)
         if p.path is not None:
             path = np.asarray(p.path, dtype=np.float64)
-            if path.shape != (p.frames, 2):
-                raise InvalidInput(f"Character {k}: path must have one (x, z) row per frame ({p.frames}).")
+            if path.shape != (p.total_frames, 2):
+                raise InvalidInput(
+                    f"Character {k}: path must have one (x, z) row per frame ({p.total_frames})."
+                )
             if np.isinf(path).any() or (np.isnan(path).any(axis=1) & ~np.isnan(path).all(axis=1)).any():
                 raise InvalidInput(
                     f"Character {k}: the path has points at infinity or half-given points; "
@@ -143,6 +159,15 @@ def validate(request: SceneRequest) -> None:
                     f"Character {k}: the path asks for {speed:.1f} m/s, faster than a person can move "
                     f"(at most {MAX_PATH_SPEED:g} m/s): make the character longer or the path shorter."
                 )
+
+
+def control_signal(ground: np.ndarray) -> ControlSignal | None:
+    """The pelvis targets of a model-frame ground path [T, 2] (NaN rows free); None if all free."""
+    ok = np.isfinite(ground).all(axis=1)
+    if not ok.any():
+        return None
+    targets = torch.tensor(np.where(ok[:, None], ground, 0.0), dtype=torch.float32)
+    return ControlSignal(targets, torch.from_numpy(ok))
 
 
 def _world(placement: Placement | None) -> tuple[np.ndarray, np.ndarray]:
@@ -183,7 +208,7 @@ class Generator:
 
     def _sample_person(
         self,
-        spec: PersonSpec,
+        frames: int,
         text: torch.Tensor,
         conditions: list[np.ndarray],
         settings: SamplerSettings,
@@ -191,10 +216,12 @@ class Generator:
         signal: ControlSignal | None,
         on_step,
         neighbours: list[np.ndarray] | None = None,
+        prefix: np.ndarray | None = None,
     ) -> np.ndarray:
         """``conditions`` are the people the interaction module reads; ``neighbours`` (default:
-        the same) the people personal space keeps this one away from."""
-        T = spec.frames
+        the same) the people personal space keeps this one away from; ``prefix`` (features) the
+        first frames the sample must keep (core.sequence)."""
+        T = frames
         mask = torch.ones(1, T, dtype=torch.bool)
         kwargs = {"mask": mask, "cond": None, "cond_mask": None}
         if conditions:
@@ -243,11 +270,18 @@ class Generator:
                 face_path=settings.face_path,
             )
 
+        held = None
+        if prefix is not None:
+            held = sequence.inpaint_hook(
+                torch.from_numpy(self.normalizer.normalize(prefix).astype(np.float32))
+            )
+
         def hook(x0, step, t):
             # The result is reconciled before the path's last pull, so the path stays exact.
             if settings.reconcile and step == settings.steps - 1:
                 x0 = self._reconciled(x0)
-            return guidance(x0, step, t) if guidance is not None else x0
+            x0 = guidance(x0, step, t) if guidance is not None else x0
+            return held(x0, step, t) if held is not None else x0
 
         with self.sampling_mode():
             x0 = ddim_sample(
@@ -297,37 +331,35 @@ class Generator:
                     anchor = ((np.array([spec.placement.x, 0.0, spec.placement.z]) - t_world) @ R_world)[
                         None, [0, 2]
                     ]
+                ground = None  # the path in the model frame [total frames, 2], NaN where free
                 if spec.path is not None:
                     path = np.asarray(spec.path, dtype=np.float64)
-                    ok = np.isfinite(path).all(axis=1)
                     world = np.stack([path[:, 0], np.zeros(len(path)), path[:, 1]], -1)
-                    local = (np.where(ok[:, None], world, 0.0) - t_world) @ R_world  # world -> model frame
-                    signal = ControlSignal(
-                        torch.tensor(local[:, [0, 2]], dtype=torch.float32), torch.from_numpy(ok)
-                    )
-                    anchor = local[ok][:, [0, 2]]  # a path wins over a placement
+                    ground = ((world - t_world) @ R_world)[:, [0, 2]]  # world -> model frame
+                    anchor = ground[np.isfinite(ground).all(axis=1)]  # a path wins over a placement
+                    signal = control_signal(ground[: spec.frames])
                 seed = spec.seed if spec.seed is not None else s.seed + 7919 * k
-                text, interaction, neighbours = spec.text, request.interaction_text, generated
                 chosen = nearest_people([pelvis_ground(f) for f in generated], anchor, s.max_conditions)
-                conditions = [generated[i] for i in chosen]
-                flip = s.mirror_left_prompts and leads_with_left(f"{text} {interaction}")
-                if flip:  # generate the mirror image of the request, then mirror the result back
-                    text, interaction = mirror_text(text), mirror_text(interaction)
-                    conditions = [motion.mirror_features(c) for c in conditions]
-                    neighbours = [motion.mirror_features(c) for c in generated]
-                    if signal is not None:
-                        signal.targets = signal.targets * torch.tensor([-1.0, 1.0])
-                feats = self._sample_person(
-                    spec, self._text(text, interaction), conditions, s, seed, signal, on_step, neighbours
+                feats = self._sample_mirrored(
+                    spec.frames,
+                    spec.text,
+                    request,
+                    [generated[i] for i in chosen],
+                    generated,
+                    signal,
+                    seed,
+                    on_step,
                 )
-                if flip:
-                    feats = motion.mirror_features(feats)
                 if k == 0 and signal is None:
                     # Person 1 starts exactly at its placement (the world origin of the scene) and
                     # later people read it in its canonical frame, as in the training pairs.
                     (feats,) = motion.recanonicalize(feats)
                 elif k > 0 and spec.placement is not None and signal is None:  # a path wins
                     feats = self._place(feats, spec.placement, R_world, t_world)
+                for i, action in enumerate(spec.then, 1):
+                    feats = self._continue(
+                        feats, action, generated, request, seed + 104729 * i, ground, on_step
+                    )
                 generated.append(feats)
         out = [
             self._to_world(f, spec.text, R_world, t_world, s.plant_feet)
@@ -335,8 +367,60 @@ class Generator:
         ]
         shared = [f"The interaction text: {w}." for w in self.encoder.warnings(request.interaction_text)]
         for k, (person, spec) in enumerate(zip(out, people, strict=True), 1):
-            person.warnings = [f"Character {k}: {w}." for w in self.encoder.warnings(spec.text)] + shared
+            texts = [spec.text] + [a.text for a in spec.then]
+            own = [f"Character {k}: {w}." for text in texts for w in self.encoder.warnings(text)]
+            person.warnings = own + shared
         return out
+
+    def _sample_mirrored(
+        self, frames, text, request, conditions, neighbours, signal, seed, on_step, prefix=None
+    ) -> np.ndarray:
+        """One clip; a prompt that leads with "left" is sampled as the mirror image of the whole
+        request (prompt, conditions, path, prefix) and mirrored back (see leads_with_left)."""
+        s = request.settings
+        interaction = request.interaction_text
+        flip = s.mirror_left_prompts and leads_with_left(f"{text} {interaction}")
+        if flip:
+            text, interaction = mirror_text(text), mirror_text(interaction)
+            conditions = [motion.mirror_features(c) for c in conditions]
+            neighbours = [motion.mirror_features(c) for c in neighbours]
+            prefix = motion.mirror_features(prefix) if prefix is not None else None
+            if signal is not None:
+                signal.targets = signal.targets * torch.tensor([-1.0, 1.0])
+        feats = self._sample_person(
+            frames, self._text(text, interaction), conditions, s, seed, signal, on_step, neighbours, prefix
+        )
+        return motion.mirror_features(feats) if flip else feats
+
+    def _continue(self, feats, action, earlier, request, seed, ground, on_step) -> np.ndarray:
+        """``feats`` followed by ``action``: a clip that starts with their last frames (held), in
+        the canonical frame of its own first frame (core.sequence)."""
+        lo, frames = len(feats) - sequence.OVERLAP, sequence.OVERLAP + action.frames
+        prefix = feats[lo:]
+        others = sequence.windows(earlier, lo, frames)
+        chosen = nearest_people(
+            [pelvis_ground(c) for c in others], pelvis_ground(prefix), request.settings.max_conditions
+        )
+        conditions = [others[i] for i in chosen]
+        R, t = motion.canonical_transform(conditions[0] if conditions else prefix)
+        signal = None
+        if ground is not None:
+            g = ground[lo : lo + frames]
+            g = (np.stack([g[:, 0], np.zeros(len(g)), g[:, 1]], -1) @ R.T + t)[:, [0, 2]]
+            signal = control_signal(g)
+        out = self._sample_mirrored(
+            frames,
+            action.text,
+            request,
+            [motion.rigid(c, R, t) for c in conditions],
+            [motion.rigid(c, R, t) for c in others],
+            signal,
+            seed,
+            on_step,
+            prefix=motion.rigid(prefix, R, t),
+        )
+        out = sequence.ease_in(out)
+        return np.concatenate([feats, motion.rigid(out, R.T, -R.T @ t)[sequence.OVERLAP :]])
 
     @staticmethod
     def _place(feats: np.ndarray, placement: Placement, R_world, t_world) -> np.ndarray:

@@ -222,12 +222,17 @@ def rigid(features: np.ndarray, rotation: np.ndarray, translation: np.ndarray) -
     return out
 
 
+def canonical_transform(reference: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R, t) of the rigid motion x -> R x + t that puts ``reference``'s first frame's pelvis over
+    the origin, facing +Z."""
+    pos0 = positions_from_features(reference[0])
+    R = y_rotation(-heading_of(facing(pos0)))
+    return R, -R @ np.array([pos0[0, 0], 0.0, pos0[0, 2]])
+
+
 def recanonicalize(reference: np.ndarray, *others: np.ndarray) -> list[np.ndarray]:
     """Move everything so ``reference``'s first frame has its pelvis over the origin, facing +Z."""
-    pos0 = positions_from_features(reference[0])
-    heading = heading_of(facing(pos0))
-    R = y_rotation(-heading)
-    t = -R @ np.array([pos0[0, 0], 0.0, pos0[0, 2]])
+    R, t = canonical_transform(reference)
     return [rigid(f, R, t) for f in (reference, *others)]
 
 

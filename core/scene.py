@@ -12,6 +12,7 @@ import numpy as np
 
 MIN_SECONDS = 1.0
 MAX_SECONDS = 10.0  # the model is trained on crops of at most 300 frames (10 s at 30 fps)
+MAX_SEQUENCE_SECONDS = 600.0  # a person's actions in sequence, all together
 
 
 class GenerationError(Exception):
@@ -43,6 +44,14 @@ class Placement:
 
 
 @dataclass
+class Action:
+    """One more thing a person does after what came before: its text and its own length."""
+
+    text: str
+    frames: int
+
+
+@dataclass
 class PersonSpec:
     """One person to generate.
 
@@ -50,6 +59,8 @@ class PersonSpec:
     frame; rows of NaN are unconstrained. ``placement`` overrides where the person starts: for
     person 1 it places the whole scene (paths included, they stay in world coordinates); a later
     person with a path follows the path, so there the path wins and the placement is not applied.
+    ``then`` are actions done one after another after the first (core.sequence): the person's
+    motion lasts ``total_frames``, and a path covers all of it.
     """
 
     text: str
@@ -57,6 +68,11 @@ class PersonSpec:
     path: np.ndarray | None = None
     placement: Placement | None = None
     seed: int | None = None
+    then: list[Action] = field(default_factory=list)
+
+    @property
+    def total_frames(self) -> int:
+        return self.frames + sum(a.frames for a in self.then)
 
 
 @dataclass

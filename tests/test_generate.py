@@ -306,3 +306,41 @@ def test_the_bench_baseline_samples_the_same_motion_the_slow_way(tiny_checkpoint
     assert seen and not any(seen)
     for a, b in zip(fast, slow, strict=True):
         assert np.allclose(a.positions, b.positions, atol=1e-4)
+
+
+def test_actions_in_sequence_run_past_ten_seconds_and_keep_what_came_before(tiny_checkpoint):
+    from core.scene import Action
+
+    later = [Action(f"a person does thing {i}", generate.MAX_NEXT_FRAMES) for i in range(6)]
+    settings = dict(plant_feet=False, min_distance=0.0)
+    long = generate.generate_scene(
+        SceneRequest(
+            [PersonSpec("a person waves", 300, seed=5, then=later)], "", SamplerSettings(3, **settings)
+        ),
+        tiny_checkpoint,
+    )[0]
+    assert long.positions.shape == (300 + 6 * generate.MAX_NEXT_FRAMES, 22, 3)
+    assert long.positions.shape[0] / 30 > 60 and np.isfinite(long.positions).all()
+    alone = generate.generate_scene(
+        SceneRequest([PersonSpec("a person waves", 300, seed=5)], "", SamplerSettings(3, **settings)),
+        tiny_checkpoint,
+    )[0]
+    # The pelvis path is kept (the floor offset and the fitted bone lengths are the whole clip's).
+    ground = np.s_[:300, [0, 2]]
+    assert np.allclose(long.root_translation[ground], alone.root_translation[ground], atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "then,message",
+    [
+        ([("walk", 60)], "must be an Action"),
+        ([generate.Action("  ", 60)], "action 2 has no prompt"),
+        ([generate.Action("walk", 10)], "length in frames"),
+        ([generate.Action("walk", generate.MAX_NEXT_FRAMES + 1)], "length in frames"),
+        ([generate.Action("walk", 280)] * 70, "more than 600 s"),
+    ],
+)
+def test_bad_actions_get_a_clear_error(tiny_checkpoint, then, message):
+    people = [PersonSpec("a person waves", 60, then=then)]
+    with pytest.raises(InvalidInput, match=message):
+        generate.generate_scene(SceneRequest(people), tiny_checkpoint)
