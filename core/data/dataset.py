@@ -9,7 +9,7 @@ from .. import layout, motion
 from ..motion import recanonicalize
 from ..text_mirror import mirror_text
 from .cache import Cache
-from .sampling import crop, pick, real_pair, synthetic_pair
+from .sampling import MAX_FEATURE_FRAMES, crop, pick, real_pair, synthetic_pair
 
 
 class SingleMotionDataset:
@@ -25,7 +25,7 @@ class SingleMotionDataset:
         self,
         cache: Cache,
         split: str = "train",
-        max_frames: int = layout.MAX_FRAMES - 1,
+        max_frames: int = MAX_FEATURE_FRAMES,
         seed: int = 0,
         balance: float = 0.0,
     ):
@@ -73,7 +73,7 @@ class PairMotionDataset:
         self,
         cache: Cache,
         split: str = "train",
-        max_frames: int = layout.MAX_FRAMES - 1,
+        max_frames: int = MAX_FEATURE_FRAMES,
         seed: int = 0,
         real_fraction: float = 0.5,
         use_synthetic: bool = True,

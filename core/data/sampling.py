@@ -6,8 +6,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import layout
 from ..motion import recanonicalize
 from .cache import Cache, ClipEntry, SyntheticPair
+
+MAX_FEATURE_FRAMES = layout.MAX_FRAMES - 1  # 299, the longest crop: a 10 s clip has one feature frame fewer
 
 
 def crop(rng: np.random.Generator, frames: int, length: int) -> slice:

@@ -33,6 +33,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .. import generate, integrity, motion
+from ..data.sampling import MAX_FEATURE_FRAMES
 from ..provenance import git_commit
 from . import metrics
 from .command import outputs, parse, parser, report_head, sha256, shown, start_run
@@ -53,7 +54,6 @@ from .results import (
 )
 from .runner import Column, Runner, features_of, markdown_table, replication_seed
 from .samples import (
-    MAX_FEATURE_FRAMES,
     Clip,
     Pair,
     SampleSource,

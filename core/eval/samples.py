@@ -8,13 +8,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import generate, layout, motion
+from .. import generate, motion
 from ..data.cache import Cache, ClipEntry
-from ..data.sampling import crop, pick, real_pair, synthetic_pair
+from ..data.sampling import MAX_FEATURE_FRAMES, crop, pick, real_pair, synthetic_pair
 from ..motion import recanonicalize
 from ..text_mirror import mirror_text
-
-MAX_FEATURE_FRAMES = layout.MAX_FRAMES - 1  # 299: a 10 s clip has one feature frame fewer
 
 
 def select(n_items: int, limit: int | None, seed: int, always: int = 0) -> list[int]:
