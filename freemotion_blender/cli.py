@@ -36,6 +36,24 @@ CHARACTER_COLORS = (
 )
 
 
+class _InOrder(argparse.Action):
+    """Keeps --character, --then and --seconds in the order given: a --seconds right after a
+    --then is that action's length; any other sets the length of every character."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        if self.dest == "seconds":
+            order = getattr(namespace, "order", [])
+            if order and order[-1][0] == "then" and order[-1][2] is None:
+                order[-1] = ("then", order[-1][1], values)
+                return
+            namespace.seconds = values
+            return
+        if self.dest == "then" and not getattr(namespace, "character", None):
+            parser.error("--then must follow a --character")
+        setattr(namespace, self.dest, [*(getattr(namespace, self.dest, None) or []), values])
+        namespace.order = [*getattr(namespace, "order", []), (self.dest, values, None)]
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="python -m freemotion_blender.cli",
@@ -43,13 +61,25 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     )
     parser.add_argument(
         "--character",
-        action="append",
+        action=_InOrder,
         required=True,
         metavar="PROMPT",
         help="one character's prompt; repeat for more characters (each reacts to those before it)",
     )
+    parser.add_argument(
+        "--then",
+        action=_InOrder,
+        metavar="PROMPT",
+        help="what the last --character does next; a --seconds right after it is its length",
+    )
     parser.add_argument("--interaction", default="", help="optional prompt shared by all characters")
-    parser.add_argument("--seconds", type=float, default=4.0, help="length of every character (1-10 s)")
+    parser.add_argument(
+        "--seconds",
+        type=float,
+        action=_InOrder,
+        default=4.0,
+        help="length of every character (1-10 s), or of the --then action it follows",
+    )
     parser.add_argument("--steps", type=int, default=50, help="denoising steps per character")
     parser.add_argument("--guidance", type=float, default=None, help="classifier-free guidance scale")
     parser.add_argument("--seed", type=int, default=0, help="seed of character 1; character k uses seed+k-1")
@@ -93,7 +123,14 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     )
     parser.add_argument("--preview", type=Path, default=None, help="write a PNG contact sheet of the motion")
     parser.add_argument("--bvh-dir", type=Path, default=None, help="write one BVH file per character here")
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    args.actions = []  # per character: [(prompt, seconds or None: --seconds)]
+    for kind, text, seconds in getattr(args, "order", []):
+        if kind == "character":
+            args.actions.append([])
+        else:
+            args.actions[-1].append((text, seconds))
+    return args
 
 
 def _slug(text: str) -> str:
@@ -113,6 +150,19 @@ def check_args(args: argparse.Namespace) -> None:
         raise core_scene.InvalidInput(f"--seed must be 0 or more, not {args.seed}.")
     if args.guidance is not None and not 0.0 <= args.guidance <= 20.0:
         raise core_scene.InvalidInput(f"--guidance must be between 0 and 20, not {args.guidance:g}.")
+    longest = hi - 2 / 3  # a next action's clip also holds the last 2/3 s before it
+    for k, actions in enumerate(args.actions, 1):
+        for text, seconds in actions:
+            length = args.seconds if seconds is None else seconds
+            if not (math.isfinite(length) and lo <= length <= longest):
+                raise core_scene.InvalidInput(
+                    f"--then {text!r} (character {k}): its --seconds must be between {lo:g} and "
+                    f"{longest:.2f}, not {length:g}."
+                )
+    if args.crowd and any(args.actions):
+        raise core_scene.InvalidInput(
+            "--then does not combine with --crowd: a crowd's prompts are one action each."
+        )
     if not 0 <= args.crowd <= 500:
         raise core_scene.InvalidInput(f"--crowd must be between 0 and 500 people, not {args.crowd}.")
     if args.max_conditions is not None and not 0 <= args.max_conditions <= 10000:
@@ -177,13 +227,17 @@ def fill_scene(context, args: argparse.Namespace) -> None:
         crowd.seed = args.seed
         add_crowd(context, crowd)
     else:
-        for k, prompt in enumerate(args.character):
+        for k, (prompt, actions) in enumerate(zip(args.character, args.actions, strict=True)):
             item = settings.characters.add()
             item.name = f"Character {k + 1}"
             item.prompt = prompt
             item.seconds = args.seconds
             item.start_frame = 1
             item.seed = args.seed + k
+            for text, seconds in actions:
+                action = item.actions.add()
+                action.prompt = text
+                action.seconds = args.seconds if seconds is None else seconds
     settings.interaction = args.interaction
     settings.sampler.steps = args.steps
     if args.guidance is not None:

@@ -46,6 +46,33 @@ def _is_empty(_self, obj) -> bool:
     return obj.type == "EMPTY"
 
 
+class FREEMOTION_PG_action(bpy.types.PropertyGroup):
+    """One more thing a character does after its prompt, in list order (core.sequence)."""
+
+    prompt: StringProperty(
+        name="Prompt",
+        description="What the character does next, in plain English (for example: a person bows)",
+        default="",
+    )
+    seconds: FloatProperty(
+        name="Length",
+        description=(
+            f"Length of this action in seconds ({core_scene.MIN_SECONDS:g}-"
+            f"{(core_scene.MAX_SECONDS * 30 - 20) / 30:g} s: it also holds the last 2/3 s of the "
+            "action before it; Generate refuses other lengths instead of changing them)"
+        ),
+        default=4.0,
+        min=0.0,
+        max=3600.0,
+        soft_min=core_scene.MIN_SECONDS,
+        soft_max=core_scene.MAX_SECONDS,
+        step=50,
+        precision=1,
+        subtype="TIME_ABSOLUTE",
+        unit="TIME_ABSOLUTE",
+    )
+
+
 class FREEMOTION_PG_character(bpy.types.PropertyGroup):
     """One person of the scene; list order is generation order (person k sees persons 1..k-1)."""
 
@@ -125,6 +152,14 @@ class FREEMOTION_PG_character(bpy.types.PropertyGroup):
         ),
         type=bpy.types.Object,
         poll=_is_placement,
+    )
+    actions: CollectionProperty(
+        type=FREEMOTION_PG_action,
+        name="Then",
+        description="What the character does after its prompt, one action after another",
+    )
+    active_action: IntProperty(
+        name="Active Action", description="Index of the action shown", default=0, min=0
     )
     seed: IntProperty(
         name="Seed",
@@ -431,6 +466,7 @@ class FREEMOTION_PG_status(bpy.types.PropertyGroup):
 
 
 classes = (
+    FREEMOTION_PG_action,
     FREEMOTION_PG_character,
     FREEMOTION_PG_sampler,
     FREEMOTION_PG_crowd,

@@ -129,6 +129,14 @@ def build_plan(scene) -> Plan:
         if not item.prompt.strip():
             raise InvalidInput(f"{label} has an empty prompt: type what the character should do.")
         frames = seconds_to_frames(item.seconds)
+        then = []
+        for i, action in enumerate(item.actions, 2):
+            if not action.prompt.strip():
+                raise InvalidInput(
+                    f"{label}, action {i} has an empty prompt: type what the character does next."
+                )
+            then.append(core_scene.Action(action.prompt.strip(), seconds_to_frames(action.seconds)))
+        total = frames + sum(a.frames for a in then)  # a path covers every action
         target_name = None
         bone_map = None
         if item.target is not None:
@@ -151,11 +159,11 @@ def build_plan(scene) -> Plan:
                 raise InvalidInput(
                     f"{label}: '{item.path.name}' is not a curve; pick a curve or clear the Path field."
                 )
-            path = path_from_curve(label, item.path, frames)
+            path = path_from_curve(label, item.path, total)
         if item.waypoints is not None:
             if path is not None:
                 raise InvalidInput(f"{label}: use a path curve or way-points, not both; clear one of them.")
-            path = path_from_waypoints(label, item.waypoints, scene, item.start_frame, frames)
+            path = path_from_waypoints(label, item.waypoints, scene, item.start_frame, total)
         placement = None
         if item.placement is not None:
             if item.placement.type not in {"ARMATURE", "EMPTY"}:
@@ -168,7 +176,12 @@ def build_plan(scene) -> Plan:
             placement = placement_from_object(item.target)
         people.append(
             core_scene.PersonSpec(
-                text=item.prompt.strip(), frames=frames, path=path, placement=placement, seed=item.seed
+                text=item.prompt.strip(),
+                frames=frames,
+                path=path,
+                placement=placement,
+                seed=item.seed,
+                then=then,
             )
         )
         characters.append(

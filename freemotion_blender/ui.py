@@ -132,13 +132,91 @@ class FREEMOTION_OT_character_duplicate(bpy.types.Operator):
                 "seed",
             )
         }
+        actions = [(a.prompt, a.seconds) for a in source.actions]
         item = settings.characters.add()
         item.name = unique_name(settings.characters, source.name, skip=item)
         for name, value in values.items():
             setattr(item, name, value)
+        for prompt, seconds in actions:
+            action = item.actions.add()
+            action.prompt, action.seconds = prompt, seconds
         new_index = len(settings.characters) - 1
         settings.characters.move(new_index, settings.active_index + 1)
         settings.active_index += 1
+        return {"FINISHED"}
+
+
+def _active_character(context):
+    settings = _settings(context)
+    if 0 <= settings.active_index < len(settings.characters):
+        return settings.characters[settings.active_index]
+    return None
+
+
+class FREEMOTION_OT_action_add(bpy.types.Operator):
+    """Add an action the active character does after the ones before it"""
+
+    bl_idname = "freemotion.action_add"
+    bl_label = "Add Action"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        return _active_character(context) is not None
+
+    def execute(self, context):
+        item = _active_character(context)
+        item.actions.add()
+        item.active_action = len(item.actions) - 1
+        return {"FINISHED"}
+
+
+class FREEMOTION_OT_action_remove(bpy.types.Operator):
+    """Remove the active character's selected action"""
+
+    bl_idname = "freemotion.action_remove"
+    bl_label = "Remove Action"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        item = _active_character(context)
+        return item is not None and 0 <= item.active_action < len(item.actions)
+
+    def execute(self, context):
+        item = _active_character(context)
+        item.actions.remove(item.active_action)
+        item.active_action = max(0, min(item.active_action, len(item.actions) - 1))
+        return {"FINISHED"}
+
+
+class FREEMOTION_OT_action_move(bpy.types.Operator):
+    """Move the selected action earlier or later in the character's sequence"""
+
+    bl_idname = "freemotion.action_move"
+    bl_label = "Move Action"
+    bl_options = {"REGISTER", "UNDO"}
+
+    direction: EnumProperty(
+        name="Direction",
+        description="Where to move the selected action",
+        items=(("UP", "Up", "Do it earlier"), ("DOWN", "Down", "Do it later")),
+        default="UP",
+    )
+
+    @classmethod
+    def poll(cls, context):
+        item = _active_character(context)
+        return item is not None and len(item.actions) > 1
+
+    def execute(self, context):
+        item = _active_character(context)
+        index = item.active_action
+        other = index - 1 if self.direction == "UP" else index + 1
+        if not (0 <= index < len(item.actions) and 0 <= other < len(item.actions)):
+            return {"CANCELLED"}
+        item.actions.move(index, other)
+        item.active_action = other
         return {"FINISHED"}
 
 
@@ -169,6 +247,17 @@ class FREEMOTION_UL_characters(bpy.types.UIList):
         sub = row.row()
         sub.alert = not item.prompt.strip()
         sub.label(text=item.prompt.strip() or "(no prompt)")
+
+
+class FREEMOTION_UL_actions(bpy.types.UIList):
+    """One row per action after the character's prompt: what it does and for how long."""
+
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index):
+        row = layout.row(align=True)
+        sub = row.row()
+        sub.alert = not item.prompt.strip()
+        sub.prop(item, "prompt", text="", emboss=False)
+        row.prop(item, "seconds", text="")
 
 
 class FREEMOTION_PT_main(bpy.types.Panel):
@@ -205,6 +294,14 @@ class FREEMOTION_PT_main(bpy.types.Panel):
             col = box.column(align=True)
             col.prop(item, "start_frame")
             col.prop(item, "seconds")
+            box.label(text="Then")
+            row = box.row()
+            row.template_list("FREEMOTION_UL_actions", "", item, "actions", item, "active_action", rows=2)
+            col = row.column(align=True)
+            col.operator(FREEMOTION_OT_action_add.bl_idname, icon="ADD", text="")
+            col.operator(FREEMOTION_OT_action_remove.bl_idname, icon="REMOVE", text="")
+            col.operator(FREEMOTION_OT_action_move.bl_idname, icon="TRIA_UP", text="").direction = "UP"
+            col.operator(FREEMOTION_OT_action_move.bl_idname, icon="TRIA_DOWN", text="").direction = "DOWN"
             box.prop(item, "target")
             if item.target is None:
                 box.label(text="A new rig will be created", icon="INFO")
@@ -304,8 +401,12 @@ classes = (
     FREEMOTION_OT_character_remove,
     FREEMOTION_OT_character_move,
     FREEMOTION_OT_character_duplicate,
+    FREEMOTION_OT_action_add,
+    FREEMOTION_OT_action_remove,
+    FREEMOTION_OT_action_move,
     FREEMOTION_OT_sampler_defaults,
     FREEMOTION_UL_characters,
+    FREEMOTION_UL_actions,
     FREEMOTION_PT_main,
     FREEMOTION_PT_crowd,
     FREEMOTION_PT_sampler,
