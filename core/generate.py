@@ -19,7 +19,15 @@ import torch
 from . import layout, motion, planting, sequence
 from .conditioning import nearest_people, pelvis_ground
 from .model.checkpoint import Checkpoint, load_checkpoint
-from .model.control import ControlSignal, Spacing, explicit_guidance
+from .model.control import (
+    RATE,
+    SPACING_SMOOTHING,
+    ControlSignal,
+    Spacing,
+    bumps,
+    explicit_guidance,
+    spacing_step,
+)
 from .model.implicit import hint_from_signal
 from .model.precision import PRECISIONS, resolve
 from .model.sampler import ddim_sample, guided_denoiser
@@ -46,6 +54,7 @@ DEFAULT_NAME = "freemotion_default"
 MIN_FRAMES = int(MIN_SECONDS * layout.FPS)
 MAX_FRAMES = int(MAX_SECONDS * layout.FPS)
 MAX_NEXT_FRAMES = MAX_FRAMES - sequence.OVERLAP  # a next action's clip also holds the overlap
+PLACED_SPACING_ITERATIONS = 100  # pushes after a placement, as many as the last two guided steps
 FULL_PRECISION_BELOW = 1  # diffusion index under which the denoiser runs in float32: the final step
 
 
@@ -356,6 +365,7 @@ class Generator:
                     (feats,) = motion.recanonicalize(feats)
                 elif k > 0 and spec.placement is not None and signal is None:  # a path wins
                     feats = self._place(feats, spec.placement, R_world, t_world)
+                    feats = self._kept_apart(feats, generated, s.min_distance)
                 for i, action in enumerate(spec.then, 1):
                     feats = self._continue(
                         feats, action, generated, request, seed + 104729 * i, ground, on_step
@@ -421,6 +431,26 @@ class Generator:
         )
         out = sequence.ease_in(out)
         return np.concatenate([feats, motion.rigid(out, R.T, -R.T @ t)[sequence.OVERLAP :]])
+
+    def _kept_apart(self, feats: np.ndarray, others: list[np.ndarray], distance: float) -> np.ndarray:
+        """Personal space once more after a placement moved the person: during sampling it was
+        kept where the model put the person, not where the person now stands. The same smooth,
+        whole-body push as in guidance; nothing changes where nobody is too close."""
+        spacing = Spacing.from_features(others, len(feats), distance)
+        if spacing is None:
+            return feats
+        mean = torch.as_tensor(self.normalizer.mean, dtype=torch.float32)
+        std = torch.as_tensor(self.normalizer.std, dtype=torch.float32)
+        x0 = torch.from_numpy(self.normalizer.normalize(feats).astype(np.float32))
+        free = torch.ones(len(feats), dtype=torch.bool)
+        blur = bumps(len(feats), SPACING_SMOOTHING)
+        moved = False
+        for _ in range(PLACED_SPACING_ITERATIONS):
+            pushed = spacing_step(x0, spacing, mean, std, RATE, free, blur)
+            if torch.equal(pushed, x0):
+                break
+            x0, moved = pushed, True
+        return self.normalizer.denormalize(x0.numpy().astype(np.float64)) if moved else feats
 
     @staticmethod
     def _place(feats: np.ndarray, placement: Placement, R_world, t_world) -> np.ndarray:

@@ -344,3 +344,15 @@ def test_bad_actions_get_a_clear_error(tiny_checkpoint, then, message):
     people = [PersonSpec("a person waves", 60, then=then)]
     with pytest.raises(InvalidInput, match=message):
         generate.generate_scene(SceneRequest(people), tiny_checkpoint)
+
+
+def test_a_later_person_placed_on_top_of_another_is_pushed_apart(tiny_checkpoint):
+    people = [
+        PersonSpec("a person waves", 30),
+        PersonSpec("a person claps", 30, placement=Placement(0.1, 0.0)),
+    ]
+    out = generate.generate_scene(
+        SceneRequest(people, "", SamplerSettings(steps=3, min_distance=1.0)), tiny_checkpoint
+    )
+    gap = np.linalg.norm(out[0].positions[:, 0, [0, 2]] - out[1].positions[:, 0, [0, 2]], axis=-1)
+    assert gap.min() > 1.0 - 1e-2
