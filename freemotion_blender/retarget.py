@@ -21,11 +21,14 @@ local rotations are the generated ones exactly, so FK reproduces the generated j
 The pelvis bone also gets a location track: the generated mid-hip point, scaled about the first
 frame's ground point by the ratio of the rig's leg length to the motion's, plus the rig's own
 offset from its mid-hips to its root bone carried by the pelvis rotation (heading included). The
-generated floor is put where the rig stands (its object's height), raised or lowered so that the
-rig's ankles stand as high above it as they do above the rig's own soles at rest.
+whole body is then raised or lowered so that the rig stands on its floor, the height of its object:
+on the frames a foot is down, the rig's own foot bones, posed, stand on it as they stand on their
+soles at rest (:func:`_floor_lift`; the rig's foot shape is not the model's).
 
 Foot planting (core.planting) runs again on the scaled targets before the directions are matched,
-so a motion that did not come planted from core is planted on the rig too.
+so a motion that did not come planted from core is planted on the rig too; with planting on, the
+legs reach the target ankles by two-bone IK on the rig's own thigh and shin (:func:`_reach_ankles`),
+so a planted foot stays planted on a rig of other proportions.
 """
 
 from __future__ import annotations
