@@ -41,7 +41,6 @@ EXCLUDED_CORE = {
     "training_state.py",
     "gestures.py",
     "integrity.py",
-    "joint_maps.py",
     "provenance.py",
     "flops.py",
 }

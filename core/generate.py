@@ -120,6 +120,14 @@ def validate(request: SceneRequest) -> None:
     _integer(s.max_conditions, "The number of people each person reacts to", 0, 10_000)
     if s.precision not in PRECISIONS:
         raise InvalidInput(f"Precision must be one of {', '.join(PRECISIONS)}, not {s.precision!r}.")
+    for j, g in enumerate(request.given, 1):
+        g = np.asarray(g) if isinstance(g, np.ndarray | list) else None
+        if g is None or g.ndim != 3 or g.shape[1:] != (layout.NUM_JOINTS, 3) or len(g) < 2:
+            raise InvalidInput(f"Given person {j}: expected joint positions [frames >= 2, 22, 3].")
+        if not np.issubdtype(g.dtype, np.number) or not np.isfinite(g).all():
+            raise InvalidInput(f"Given person {j}: its positions must be finite numbers.")
+        if len(g) > MAX_SEQUENCE_SECONDS * layout.FPS or np.abs(g).max() > 1e5:
+            raise InvalidInput(f"Given person {j}: longer than {MAX_SEQUENCE_SECONDS:.0f} s or too far away.")
     for k, p in enumerate(request.people, 1):
         if not isinstance(p.text, str) or not p.text.strip():
             raise InvalidInput(f"Character {k} has no prompt: type what they should do.")
@@ -324,8 +332,18 @@ class Generator:
         """:meth:`generate` of a request :func:`validate` has accepted."""
         s = request.settings
         people = request.people
-        R_world, t_world = _world(people[0].placement)
-        generated: list[np.ndarray] = []  # model-frame features, the conditions of later people
+        # Model-frame features of everyone so far, the conditions of later people: the given
+        # people first, in the canonical frame of the first one's first frame (as the training
+        # pairs hold their first person), else in person 1's frame placed by its placement.
+        given = [motion.features_from_positions(np.asarray(g, dtype=np.float64)) for g in request.given]
+        if given:
+            R, t = motion.canonical_transform(given[0])
+            R_world, t_world = R.T, -R.T @ t
+            generated = [motion.rigid(f, R, t) for f in given]
+        else:
+            R_world, t_world = _world(people[0].placement)
+            generated = []
+        placed_alone = 0 if given else 1  # people whose placement moves only themselves
         with self.lock:
             for k, spec in enumerate(people):
 
@@ -336,7 +354,7 @@ class Generator:
                         progress(k, len(people), i + 1, n)
 
                 signal, anchor = None, None
-                if spec.placement is not None and k > 0:
+                if spec.placement is not None and k >= placed_alone:
                     anchor = ((np.array([spec.placement.x, 0.0, spec.placement.z]) - t_world) @ R_world)[
                         None, [0, 2]
                     ]
@@ -359,11 +377,11 @@ class Generator:
                     seed,
                     on_step,
                 )
-                if k == 0 and signal is None:
+                if k == 0 and not given and signal is None:
                     # Person 1 starts exactly at its placement (the world origin of the scene) and
                     # later people read it in its canonical frame, as in the training pairs.
                     (feats,) = motion.recanonicalize(feats)
-                elif k > 0 and spec.placement is not None and signal is None:  # a path wins
+                elif k >= placed_alone and spec.placement is not None and signal is None:  # a path wins
                     feats = self._place(feats, spec.placement, R_world, t_world)
                     feats = self._kept_apart(feats, generated, s.min_distance)
                 for i, action in enumerate(spec.then, 1):
@@ -373,7 +391,7 @@ class Generator:
                 generated.append(feats)
         out = [
             self._to_world(f, spec.text, R_world, t_world, s.plant_feet)
-            for f, spec in zip(generated, people, strict=True)
+            for f, spec in zip(generated[len(given) :], people, strict=True)
         ]
         shared = [f"The interaction text: {w}." for w in self.encoder.warnings(request.interaction_text)]
         for k, (person, spec) in enumerate(zip(out, people, strict=True), 1):

@@ -127,6 +127,12 @@ CancelFlag = Callable[[], bool]
 
 @dataclass
 class SceneRequest:
+    """``given`` are people who already move, joint positions [F, 22, 3] in the shared world frame
+    at 30 fps (core.given): every generated person reacts to them first and keeps its distance;
+    they are not returned and never changed. With given people, the world frame is theirs, so
+    person 1's placement places person 1 alone, as for any later person."""
+
     people: list[PersonSpec]
     interaction_text: str = ""
     settings: SamplerSettings = field(default_factory=SamplerSettings)
+    given: list[np.ndarray] = field(default_factory=list)

@@ -74,6 +74,15 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     )
     parser.add_argument("--interaction", default="", help="optional prompt shared by all characters")
     parser.add_argument(
+        "--react-to",
+        action="append",
+        type=Path,
+        default=[],
+        metavar="FILE.bvh",
+        help="a person who already moves (a BVH the data builder recognises, placed as in its file): "
+        "every character reacts to it; repeat for more; keyed onto a rig of its own, never changed",
+    )
+    parser.add_argument(
         "--seconds",
         type=float,
         action=_InOrder,
@@ -170,6 +179,9 @@ def check_args(args: argparse.Namespace) -> None:
     if not (math.isfinite(args.spacing) and 0 <= args.spacing <= 100):
         raise core_scene.InvalidInput(f"--spacing must be between 0 and 100 m, not {args.spacing:g}.")
     area_size(args.area)
+    for path in args.react_to:
+        if not path.is_file():
+            raise core_scene.InvalidInput(f"--react-to {path}: no such file.")
     if args.out.suffix.lower() != ".blend":
         raise core_scene.InvalidInput(f"--out must name a .blend file, not {args.out}.")
     if args.checkpoint is not None:
@@ -249,6 +261,21 @@ def fill_scene(context, args: argparse.Namespace) -> None:
 def _progress(person: int, count: int, step: int, steps: int) -> None:
     if step == steps or step == 1 or step % 10 == 0:
         print(f"freemotion: character {person + 1}/{count}, step {step}/{steps}", file=sys.stderr, flush=True)
+
+
+def read_given(paths: list[Path]) -> list:
+    """Each --react-to file as a person in the shared world frame (core.given)."""
+    from ._core import load
+    from ._core import scene as core_scene
+
+    given = load("given")
+    people = []
+    for path in paths:
+        try:
+            people.append(given.as_motion(given.positions_from_bvh(path), text=path.name))
+        except (ValueError, KeyError, OSError) as exc:
+            raise core_scene.InvalidInput(f"--react-to {path}: {exc}") from exc
+    return people
 
 
 def write_bvh(motions, characters, folder: Path) -> list[Path]:
@@ -433,11 +460,28 @@ def generate(args: argparse.Namespace) -> dict:
     fill_scene(bpy.context, args)
     plan = scene_run.build_plan(scene)
     plan.request.settings.precision = args.precision
+    given = read_given(args.react_to)
+    plan.request.given = [m.positions for m in given]
     scene_run.check_request(plan, args.checkpoint)
     scene_run.use_threads(args.threads)
     motions = scene_run.run(plan, args.checkpoint, progress=_progress)
     summary = scene_run.apply(bpy.context, plan, motions)
     armatures = [item.target for item in scene.freemotion.characters]
+    if given:  # keyed as they are: no planting, nothing generated
+        from dataclasses import replace
+
+        given_plan = scene_run.Plan(
+            scene.name,
+            replace(plan.request, settings=replace(plan.request.settings, plant_feet=False)),
+            [
+                scene_run.CharacterPlan(f"Given person {k}", f"Given {k} {p.stem.split('.')[0]}", 1, None)
+                for k, p in enumerate(args.react_to, 1)
+            ],
+        )
+        summary += "; " + scene_run.apply(bpy.context, given_plan, given)
+        armatures[:0] = [scene.objects[name] for name in given_plan.keyed]
+        plan.characters = given_plan.characters + plan.characters
+        motions = given + motions
     scene.frame_start = 1
     scene.frame_end = max(
         c.start_frame + len(m.positions) - 1 for c, m in zip(plan.characters, motions, strict=True)

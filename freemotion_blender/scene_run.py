@@ -48,6 +48,7 @@ class Plan:
     scene: str
     request: core_scene.SceneRequest
     characters: list[CharacterPlan] = field(default_factory=list)
+    keyed: list[str] = field(default_factory=list)  # the armatures apply() keyed, in character order
 
 
 # -- Blender space <-> model space ----------------------------------------------------------------
@@ -359,6 +360,7 @@ def apply(context, plan: Plan, motions) -> str:
         item = _character_item(scene, k, character)
         if item is not None and item.target is None:
             item.target = armature
+    plan.keyed = [armature.name for _k, _c, armature, _action in keyed]
     names = ", ".join(f"{armature.name} ({action.name})" for _k, _c, armature, action in keyed)
     return f"Keyed {len(keyed)} character{'s' if len(keyed) != 1 else ''}: {names}"
 

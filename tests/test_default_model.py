@@ -95,3 +95,48 @@ def test_personal_space_moves_people_without_teleporting_them(generator):
 def test_the_first_person_starts_exactly_at_its_placement(generator):
     r = body_check.scene_case(generator, SamplerSettings(seed=0), "start at")
     assert all(r["checks"].values()), r
+
+
+def test_a_crowd_of_32_keeps_apart_at_human_speeds(generator):
+    from core.integrity import floor_gap, max_pelvis_speed, pelvis_distance
+    from core.tools.bench import crowd_request
+
+    out = generator.generate(crowd_request(32, 4.0, 50, SamplerSettings().max_conditions))
+    assert max(max_pelvis_speed(p.positions) for p in out) <= 6.0
+    assert max(floor_gap(p.positions) for p in out) <= 0.05
+    close = [
+        (pelvis_distance(a.positions, b.positions) < 0.3).mean()
+        for i, a in enumerate(out)
+        for b in out[i + 1 :]
+    ]
+    assert len(close) == 496 and max(close) <= 0.1
+
+
+def test_actions_in_sequence_do_each_thing_with_smooth_seams(generator):
+    from core.scene import Action
+    from core.skeleton import JOINT_INDEX
+
+    spec = PersonSpec(
+        "a person walks forward", 120, seed=0, then=[Action("a person waves with the right hand", 120)]
+    )
+    (p,) = generator.generate(SceneRequest([spec], "", SamplerSettings(steps=50)))
+    walk, wave = p.positions[:120], p.positions[120:]
+    assert np.linalg.norm(walk[-1, 0, [0, 2]] - walk[0, 0, [0, 2]]) > 1.0
+    wrist, shoulder = JOINT_INDEX["right_wrist"], JOINT_INDEX["right_shoulder"]
+    assert (wave[:, wrist, 1] > wave[:, shoulder, 1]).mean() >= 0.2
+    steps = np.linalg.norm(np.diff(p.positions, axis=0), axis=-1).max(axis=-1)  # fastest joint per frame
+    inside = np.concatenate([steps[:118], steps[121:]])
+    assert steps[118:121].max() <= 1.5 * np.percentile(inside, 99)
+
+
+def test_a_follower_dances_with_a_real_held_out_salsa_lead(generator, shared_data):
+    from core.given import positions_from_bvh
+    from core.integrity import max_pelvis_speed, pelvis_distance
+
+    # Trial 4 is the held-out (test split) salsa pair; its lead is the given person.
+    lead = positions_from_bvh(shared_data / "cmu-salsa" / "60" / "60_04_scaled.bvh.gz")[:301]
+    follower = PersonSpec("a person dances salsa, following their partner's lead", 300, seed=0)
+    request = SceneRequest([follower], "two people dance salsa together", SamplerSettings(steps=50), [lead])
+    (out,) = generator.generate(request)
+    assert 0.45 <= pelvis_distance(lead, out.positions).mean() <= 1.3
+    assert max_pelvis_speed(out.positions) <= 6.0

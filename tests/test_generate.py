@@ -356,3 +356,32 @@ def test_a_later_person_placed_on_top_of_another_is_pushed_apart(tiny_checkpoint
     )
     gap = np.linalg.norm(out[0].positions[:, 0, [0, 2]] - out[1].positions[:, 0, [0, 2]], axis=-1)
     assert gap.min() > 1.0 - 1e-2
+
+
+def test_given_people_are_read_as_conditions_and_kept_apart_from(tiny_checkpoint):
+    alone = generate.generate_scene(request(1, min_distance=0.0), tiny_checkpoint)[0]
+    given = alone.positions.copy()
+    before = given.copy()
+    out = generate.generate_scene(
+        SceneRequest([PersonSpec("a person waves 0", 30)], "", SamplerSettings(3, min_distance=1.5), [given]),
+        tiny_checkpoint,
+    )
+    assert len(out) == 1 and np.array_equal(given, before)  # the given person is not changed
+    assert not np.allclose(out[0].positions, alone.positions)  # the new one reacts to it
+    gap = np.linalg.norm(out[0].positions[:, 0, [0, 2]] - given[: len(out[0].positions), 0, [0, 2]], axis=-1)
+    assert gap.min() > 1.5 - 1e-2
+
+
+@pytest.mark.parametrize(
+    "given,message",
+    [
+        ([np.zeros((30, 21, 3))], "expected joint positions"),
+        ([np.full((30, 22, 3), np.nan)], "finite"),
+        (["walk.bvh"], "expected joint positions"),
+    ],
+)
+def test_bad_given_people_get_a_clear_error(tiny_checkpoint, given, message):
+    with pytest.raises(InvalidInput, match=message):
+        generate.generate_scene(
+            SceneRequest([PersonSpec("a person waves", 30)], "", given=given), tiny_checkpoint
+        )

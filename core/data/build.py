@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from safetensors.numpy import load_file, save_file
 
-from .. import bvh, joint_maps, layout, motion
+from .. import given, joint_maps, layout, motion
 from . import captions, interhuman
 from .cache import ClipEntry, Manifest, SyntheticPair
 from .sources import RawClip
@@ -86,14 +86,7 @@ def load_positions(
         if not np.isfinite(positions).all():
             raise ValueError(f"{Path(path).name}: it holds NaN or infinite positions")
         return positions
-    clip = bvh.read(path, frame_time=frame_time)
-    if not np.isfinite(clip.motion).all():
-        bad = int((~np.isfinite(clip.motion)).any(axis=1).sum())
-        raise ValueError(f"{path.name}: {bad} frames hold NaN or infinite values")
-    jmap = joint_map or joint_maps.detect(clip)
-    positions, names = joint_maps.source_positions(clip)
-    pos = jmap.model_positions(positions[skip_frames:], names)
-    return motion.resample(pos, clip.fps, layout.FPS)
+    return given.positions_from_bvh(path, skip_frames, joint_map, frame_time)
 
 
 def implausible_speed(pos: np.ndarray) -> str | None:

@@ -105,8 +105,8 @@ def crowd_bench(gen: Generator, sizes: list[int], steps: int, everyone: bool) ->
         f"\n{'people':>6} {'reacts to':>10} {'total s':>8} {'per person s':>13} {'2-5 s':>7} "
         f"{'last 4 s':>9} {'last/2-5':>9} {'peak MiB':>9}"
     )
-    for n in sizes:
-        for k in modes:
+    for k in modes:  # bounded first: the peak memory column is the process's peak so far
+        for n in sizes:
             cost = per_person_seconds(gen, crowd_request(n, 4.0, steps, k))
             early = sum(cost[1:5]) / len(cost[1:5])
             late = sum(cost[-4:]) / 4
