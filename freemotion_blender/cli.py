@@ -27,13 +27,6 @@ CLI_FPS = 30
 FORMATIONS = ("scatter", "grid", "ring", "line", "queue")
 PREVIEW_FRAMES = 4  # tiles of the contact sheet
 PREVIEW_SIZE = (480, 360)  # one tile
-CHARACTER_COLORS = (
-    (0.85, 0.35, 0.25),
-    (0.25, 0.5, 0.85),
-    (0.35, 0.7, 0.35),
-    (0.85, 0.7, 0.2),
-    (0.6, 0.4, 0.8),
-)
 
 
 class _InOrder(argparse.Action):
@@ -330,55 +323,12 @@ def add_camera_and_light(scene, motions) -> None:
     scene.collection.objects.link(sun)
 
 
-def add_preview_bodies(scene, armatures) -> list:
-    """A mesh per armature with one octahedron per bone, skinned to it: armatures do not render."""
+def add_preview_ground(scene) -> list:
+    """A grey floor to cast the bodies' shadows on (the rigs the add-on made carry their bodies)."""
     import bmesh
     import bpy
 
     made = []
-    for k, armature in enumerate(armatures):
-        mesh = bpy.data.meshes.new(f"{armature.name} preview")
-        obj = bpy.data.objects.new(f"{armature.name} preview", mesh)
-        bm = bmesh.new()
-        groups = []
-        for bone in armature.data.bones:
-            head, tail = bone.head_local, bone.tail_local
-            axis = tail - head
-            length = axis.length
-            if length < 1e-4:
-                continue
-            width = min(0.18 * length, 0.06)
-            x = bone.x_axis * width
-            z = bone.z_axis * width
-            mid = head + axis * 0.2
-            verts = [bm.verts.new(p) for p in (head, mid + x, mid + z, mid - x, mid - z, tail)]
-            h, a, b, c, d, t = verts
-            for face in (
-                (h, a, b),
-                (h, b, c),
-                (h, c, d),
-                (h, d, a),
-                (t, b, a),
-                (t, c, b),
-                (t, d, c),
-                (t, a, d),
-            ):
-                bm.faces.new(face)
-            groups.append((bone.name, verts))
-        bm.verts.index_update()
-        bm.to_mesh(mesh)
-        bm.free()
-        offset = 0
-        for name, verts in groups:
-            group = obj.vertex_groups.new(name=name)
-            group.add(list(range(offset, offset + len(verts))), 1.0, "REPLACE")
-            offset += len(verts)
-        obj.parent = armature
-        modifier = obj.modifiers.new("Armature", "ARMATURE")
-        modifier.object = armature
-        obj.color = (*CHARACTER_COLORS[k % len(CHARACTER_COLORS)], 1.0)
-        scene.collection.objects.link(obj)
-        made.append(obj)
     ground = bpy.data.objects.new("preview ground", bpy.data.meshes.new("preview ground"))
     bm = bmesh.new()
     bmesh.ops.create_grid(bm, x_segments=1, y_segments=1, size=20.0)
@@ -493,8 +443,8 @@ def generate(args: argparse.Namespace) -> dict:
     if args.bvh_dir is not None:
         result["bvh"] = write_bvh(motions, plan.characters, args.bvh_dir)
     if args.preview is not None:
-        # Preview bodies are added after saving: the .blend holds only what the add-on makes.
-        add_preview_bodies(scene, armatures)
+        # The floor is added after saving: the .blend holds only what the add-on makes.
+        add_preview_ground(scene)
         span = scene.frame_end - scene.frame_start
         frames = sorted(
             {scene.frame_start + round(span * i / (PREVIEW_FRAMES - 1)) for i in range(PREVIEW_FRAMES)}

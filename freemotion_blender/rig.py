@@ -13,10 +13,22 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
+from . import body_mesh
 from ._core import skeleton
 from .rig_rest import TAIL_JOINT, rest_bones
 
 PARENTS = skeleton.PARENTS
+# One colour per character, in list order (the body's material and its viewport colour).
+CHARACTER_COLORS = (
+    (0.85, 0.35, 0.25),
+    (0.25, 0.5, 0.85),
+    (0.35, 0.7, 0.35),
+    (0.85, 0.7, 0.2),
+    (0.6, 0.4, 0.8),
+    (0.3, 0.75, 0.75),
+    (0.8, 0.45, 0.65),
+    (0.55, 0.55, 0.3),
+)
 
 
 def create_rig(name: str, offsets: np.ndarray = skeleton.REST_OFFSETS, collection=None):
@@ -64,3 +76,35 @@ def create_rig(name: str, offsets: np.ndarray = skeleton.REST_OFFSETS, collectio
     else:
         view_layer.objects.active = obj
     return obj
+
+
+def add_body(armature, index: int = 0):
+    """A mannequin mesh (body_mesh) skinned to ``armature``'s bones, in the character's colour,
+    parented to the rig and linked where the rig is; returns the mesh object."""
+    bones = list(armature.data.bones)
+    names = [bone.name for bone in bones]
+    heads = np.array([bone.head_local for bone in bones])
+    tails = np.array([bone.tail_local for bone in bones])
+    vertices, faces, owner = body_mesh.mannequin(names, heads, tails)
+    name = f"{armature.name} body"
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(vertices.tolist(), [], faces)
+    mesh.update()
+    color = (*CHARACTER_COLORS[index % len(CHARACTER_COLORS)], 1.0)
+    material = bpy.data.materials.new(name)
+    material.diffuse_color = color  # Workbench and the viewport
+    material.use_nodes = True
+    principled = material.node_tree.nodes.get("Principled BSDF")
+    if principled is not None:  # Eevee and Cycles
+        principled.inputs["Base Color"].default_value = color
+    mesh.materials.append(material)
+    body = bpy.data.objects.new(name, mesh)
+    body.color = color
+    for j, bone_name in enumerate(names):
+        group = body.vertex_groups.new(name=bone_name)
+        group.add(np.flatnonzero(owner == j).tolist(), 1.0, "REPLACE")
+    body.parent = armature
+    body.modifiers.new("Armature", "ARMATURE").object = armature
+    for collection in armature.users_collection:
+        collection.objects.link(body)
+    return body

@@ -294,11 +294,15 @@ class _Written:
                 previous.use_fake_user = fake_user
             if action.name in bpy_data.actions:
                 bpy_data.actions.remove(action)
-        for obj in reversed(self.objects):
-            data = obj.data
+        for obj in reversed(self.objects):  # a rig's body before the rig
+            data, kind = obj.data, obj.type
+            materials = [m for m in getattr(data, "materials", ()) if m is not None]
             bpy_data.objects.remove(obj)
             if data is not None and data.users == 0:
-                bpy_data.armatures.remove(data)
+                (bpy_data.meshes if kind == "MESH" else bpy_data.armatures).remove(data)
+            for material in materials:
+                if material.users == 0:
+                    bpy_data.materials.remove(material)
 
 
 def apply(context, plan: Plan, motions) -> str:
@@ -335,6 +339,7 @@ def apply(context, plan: Plan, motions) -> str:
             if armature is None:
                 armature = rig.create_rig(character.name, motion.offsets)
                 written.objects.append(armature)
+                written.objects.append(rig.add_body(armature, k))
                 channels[k] = retarget.solve(
                     armature, motion, bone_maps.detect_bone_map(armature), plant_feet=plant
                 )
