@@ -102,6 +102,16 @@ class FREEMOTION_OT_generate(bpy.types.Operator):
     bl_label = "Generate"
     bl_options = {"REGISTER", "UNDO"}
 
+    only_active: bpy.props.BoolProperty(
+        name="Only the Selected Character",
+        description=(
+            "Generate a new take of the selected character alone, reacting to the others as they are "
+            "now animated; their rigs are not changed"
+        ),
+        default=False,
+        options={"SKIP_SAVE"},
+    )
+
     _timer = None
 
     @classmethod
@@ -119,7 +129,8 @@ class FREEMOTION_OT_generate(bpy.types.Operator):
     def _prepare(self, context) -> scene_run.Plan | str:
         """The plan, or the message saying why there is none; nothing is changed either way."""
         try:
-            plan = scene_run.build_plan(context.scene)
+            only = context.scene.freemotion.active_index if self.only_active else None
+            plan = scene_run.build_plan(context.scene, only)
             scene_run.check_request(plan, preferences.checkpoint(context))
         except Exception as exc:
             return describe(exc, "Checking the characters")

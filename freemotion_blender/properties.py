@@ -411,6 +411,18 @@ class FREEMOTION_PG_crowd(bpy.types.PropertyGroup):
     )
 
 
+class FREEMOTION_PG_given(bpy.types.PropertyGroup):
+    """An armature that already moves (mocap, hand-keyed, an earlier take) that every character
+    reacts to; it is read, never changed."""
+
+    armature: PointerProperty(
+        name="Armature",
+        description="An animated armature the characters react to (it is not changed)",
+        type=bpy.types.Object,
+        poll=_is_armature,
+    )
+
+
 class FREEMOTION_PG_scene(bpy.types.PropertyGroup):
     """Everything the FreeMotion panel edits for one scene."""
 
@@ -418,6 +430,14 @@ class FREEMOTION_PG_scene(bpy.types.PropertyGroup):
         type=FREEMOTION_PG_character,
         name="Characters",
         description="The characters to generate, in generation order",
+    )
+    react_to: CollectionProperty(
+        type=FREEMOTION_PG_given,
+        name="React To",
+        description="Armatures that already move: every character reacts to them and keeps its distance",
+    )
+    active_given: IntProperty(
+        name="Active React To", description="Index of the armature shown", default=0, min=0
     )
     active_index: IntProperty(
         name="Active Character",
@@ -470,6 +490,7 @@ classes = (
     FREEMOTION_PG_character,
     FREEMOTION_PG_sampler,
     FREEMOTION_PG_crowd,
+    FREEMOTION_PG_given,
     FREEMOTION_PG_scene,
     FREEMOTION_PG_status,
 )

@@ -41,6 +41,7 @@ class CharacterPlan:
     start_frame: int
     target: str | None  # armature object name; None: create a rig
     bone_map: object | None = None
+    index: int | None = None  # its place in the scene's character list, where it has one
 
 
 @dataclass
@@ -111,8 +112,11 @@ def _label(k: int, item) -> str:
     return f"Character {k} ('{name}')" if name and name != f"Character {k}" else f"Character {k}"
 
 
-def build_plan(scene) -> Plan:
-    """Read ``scene.freemotion`` into a request; raises InvalidInput for anything a user can fix."""
+def build_plan(scene, only: int | None = None) -> Plan:
+    """Read ``scene.freemotion`` into a request; raises InvalidInput for anything a user can fix.
+
+    ``only`` (a list index) plans that one character alone, with every other character's armature
+    and the React To armatures as given people: a new take of one, the others left as they are."""
     from . import preferences
 
     settings = scene.freemotion
@@ -126,6 +130,8 @@ def build_plan(scene) -> Plan:
     characters: list[CharacterPlan] = []
     used_targets: dict[str, str] = {}
     for k, item in enumerate(settings.characters, 1):
+        if only is not None and k - 1 != only:
+            continue
         label = _label(k, item)
         if not item.prompt.strip():
             raise InvalidInput(f"{label} has an empty prompt: type what the character should do.")
@@ -187,7 +193,7 @@ def build_plan(scene) -> Plan:
         )
         characters.append(
             CharacterPlan(
-                label, item.name.strip() or f"Character {k}", item.start_frame, target_name, bone_map
+                label, item.name.strip() or f"Character {k}", item.start_frame, target_name, bone_map, k - 1
             )
         )
     sampler = settings.sampler
@@ -205,7 +211,35 @@ def build_plan(scene) -> Plan:
             precision=preferences.precision(),
         ),
     )
+    request.given = _given_people(scene, people, characters, only)
     return Plan(scene=scene.name, request=request, characters=characters)
+
+
+def _given_people(scene, people, characters, only) -> list[np.ndarray]:
+    """The React To armatures (and, for a new take of one character, the other characters' rigs)
+    over the frames the planned characters span."""
+    from .given_rigs import rig_positions
+
+    settings = scene.freemotion
+    rigs = [g.armature for g in settings.react_to if g.armature is not None]
+    if only is not None:
+        if not characters:
+            raise InvalidInput("Select the character to generate again.")
+        rigs += [c.target for i, c in enumerate(settings.characters) if i != only and c.target is not None]
+    targets = {c.target for c in characters if c.target is not None}
+    for armature in rigs:
+        if armature.type != "ARMATURE":
+            raise InvalidInput(f"React To: '{armature.name}' is not an armature.")
+        if armature.name in targets:
+            raise InvalidInput(
+                f"'{armature.name}' is both a character's armature and one it reacts to; "
+                "remove it from React To."
+            )
+    if not rigs:
+        return []
+    start = min(c.start_frame for c in characters)
+    frames = max(p.total_frames for p in people) + 1  # positions, one frame beyond the features
+    return [rig_positions(scene, armature, start, frames) for armature in dict.fromkeys(rigs)]
 
 
 def _bone_map(label: str, armature, path: str = ""):
@@ -339,7 +373,8 @@ def apply(context, plan: Plan, motions) -> str:
             if armature is None:
                 armature = rig.create_rig(character.name, motion.offsets)
                 written.objects.append(armature)
-                written.objects.append(rig.add_body(armature, k))
+                color = character.index if character.index is not None else k
+                written.objects.append(rig.add_body(armature, color))
                 channels[k] = retarget.solve(
                     armature, motion, bone_maps.detect_bone_map(armature), plant_feet=plant
                 )
@@ -362,7 +397,7 @@ def apply(context, plan: Plan, motions) -> str:
                 bpy.data.actions.remove(previous)
     # A character that had no armature now owns the rig made for it: the next run keys it again.
     for k, character, armature, _action in keyed:
-        item = _character_item(scene, k, character)
+        item = _character_item(scene, k if character.index is None else character.index, character)
         if item is not None and item.target is None:
             item.target = armature
     plan.keyed = [armature.name for _k, _c, armature, _action in keyed]

@@ -220,6 +220,43 @@ class FREEMOTION_OT_action_move(bpy.types.Operator):
         return {"FINISHED"}
 
 
+class FREEMOTION_OT_given_add(bpy.types.Operator):
+    """Add an armature that already moves, which every character reacts to (the active object if it
+    is an armature)"""
+
+    bl_idname = "freemotion.given_add"
+    bl_label = "Add React To"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        settings = _settings(context)
+        item = settings.react_to.add()
+        active = context.active_object
+        if active is not None and active.type == "ARMATURE":
+            item.armature = active
+        settings.active_given = len(settings.react_to) - 1
+        return {"FINISHED"}
+
+
+class FREEMOTION_OT_given_remove(bpy.types.Operator):
+    """Stop reacting to the selected armature (the armature itself stays)"""
+
+    bl_idname = "freemotion.given_remove"
+    bl_label = "Remove React To"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        settings = _settings(context)
+        return 0 <= settings.active_given < len(settings.react_to)
+
+    def execute(self, context):
+        settings = _settings(context)
+        settings.react_to.remove(settings.active_given)
+        settings.active_given = max(0, min(settings.active_given, len(settings.react_to) - 1))
+        return {"FINISHED"}
+
+
 class FREEMOTION_OT_sampler_defaults(bpy.types.Operator):
     """Reset the sampler settings to the defaults from the add-on preferences"""
 
@@ -258,6 +295,13 @@ class FREEMOTION_UL_actions(bpy.types.UIList):
         sub.alert = not item.prompt.strip()
         sub.prop(item, "prompt", text="", emboss=False)
         row.prop(item, "seconds", text="")
+
+
+class FREEMOTION_UL_given(bpy.types.UIList):
+    """One row per armature the characters react to."""
+
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index):
+        layout.prop(item, "armature", text="", icon="ARMATURE_DATA")
 
 
 class FREEMOTION_PT_main(bpy.types.Panel):
@@ -315,6 +359,12 @@ class FREEMOTION_PT_main(bpy.types.Panel):
             box.prop(item, "seed")
 
         layout.prop(settings, "interaction", text="Interaction")
+        layout.label(text="React To")
+        row = layout.row()
+        row.template_list("FREEMOTION_UL_given", "", settings, "react_to", settings, "active_given", rows=1)
+        col = row.column(align=True)
+        col.operator(FREEMOTION_OT_given_add.bl_idname, icon="ADD", text="")
+        col.operator(FREEMOTION_OT_given_remove.bl_idname, icon="REMOVE", text="")
 
         col = layout.column()
         row = col.row(align=True)
@@ -323,6 +373,8 @@ class FREEMOTION_PT_main(bpy.types.Panel):
             row.operator(FREEMOTION_OT_cancel.bl_idname, icon="CANCEL")
         else:
             row.operator(FREEMOTION_OT_generate.bl_idname, icon="PLAY")
+            again = row.operator(FREEMOTION_OT_generate.bl_idname, icon="FILE_REFRESH", text="Selected Again")
+            again.only_active = True
         if status.running and status.person_count:
             text = f"Character {status.person}/{status.person_count}, step {status.step}/{status.step_count}"
             col.progress(factor=status.fraction(), type="BAR", text=text)
@@ -404,8 +456,11 @@ classes = (
     FREEMOTION_OT_action_add,
     FREEMOTION_OT_action_remove,
     FREEMOTION_OT_action_move,
+    FREEMOTION_OT_given_add,
+    FREEMOTION_OT_given_remove,
     FREEMOTION_OT_sampler_defaults,
     FREEMOTION_UL_characters,
+    FREEMOTION_UL_given,
     FREEMOTION_UL_actions,
     FREEMOTION_PT_main,
     FREEMOTION_PT_crowd,

@@ -42,3 +42,49 @@ def test_cli_react_to_a_missing_file_fails_with_one_line(tmp_path):
     done = subprocess.run(args, cwd=REPO, env=bpy_env(tmp_path / "user"), capture_output=True, text=True)
     assert done.returncode == 1 and "no such file" in done.stderr
     assert not (tmp_path / "s.blend").exists()
+
+
+AGAIN = """
+install(ZIP)
+prefs = bpy.context.preferences.addons[EXTENSION_MODULE].preferences
+prefs.checkpoint = CHECKPOINT
+scene_run = sys.modules[EXTENSION_MODULE + ".scene_run"]
+scene = bpy.context.scene
+fm = scene.freemotion
+for prompt in ("a person waves", "a person claps", "a person bows"):
+    bpy.ops.freemotion.character_add()
+    fm.characters[-1].prompt, fm.characters[-1].seconds = prompt, 1.0
+fm.sampler.steps = 2
+assert bpy.ops.freemotion.generate() == {"FINISHED"}
+
+def keys(obj):
+    action = obj.animation_data.action
+    bags = [bag for layer in action.layers for strip in layer.strips for bag in strip.channelbags]
+    curves = [fc for bag in bags for fc in bag.fcurves]
+    return action.name, [list(k.co) for fc in curves for k in fc.keyframe_points]
+
+rigs = [c.target for c in fm.characters]
+before = [keys(r) for r in rigs]
+fm.active_index = 1
+fm.characters[1].seed = 7
+plan = scene_run.build_plan(scene, 1)
+RESULT["given"] = [list(g.shape) for g in plan.request.given]
+assert bpy.ops.freemotion.generate(only_active=True) == {"FINISHED"}
+after = [keys(r) for r in rigs]
+RESULT["kept"] = [before[0] == after[0], before[2] == after[2]]
+RESULT["key_count"] = len(before[0][1])
+RESULT["new_take"] = before[1][0] != after[1][0]
+fm.react_to.add().armature = rigs[0]
+fm.active_index = 0
+RESULT["own"] = error_of(bpy.ops.freemotion.generate)
+"""
+
+
+def test_a_new_take_of_one_character_leaves_the_others_untouched(tmp_path, tiny_checkpoint):
+    from addon_harness import build_zip, run_bpy
+
+    zip_path = build_zip(tmp_path / "dist")
+    r = run_bpy(f"ZIP = {str(zip_path)!r}\nCHECKPOINT = {str(tiny_checkpoint)!r}\n" + AGAIN, tmp_path)
+    assert r["given"] == [[31, 22, 3], [31, 22, 3]]  # the other two, over the 30 frames and one more
+    assert r["kept"] == [True, True] and r["new_take"] and r["key_count"] > 100
+    assert "both a character's armature and one it reacts to" in r["own"]

@@ -1,0 +1,42 @@
+"""Armatures that already move, read as the people generated characters react to (core.given).
+
+A rig's bone heads are its joints (a BVH import, Mixamo, Rigify, the add-on's own rig): the data
+builder's joint maps (core.joint_maps) take them to the 22 joints, sampled by time at 30 fps from
+the scene's frames, in Blender's world (metres, Z up) turned into model space.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._core import load, skeleton
+from ._core import scene as core_scene
+
+MODEL_FPS = 30
+
+
+def rig_positions(scene, armature, start_frame: int, frames: int) -> np.ndarray:
+    """[frames, 22, 3] model-space joints of ``armature`` from scene frame ``start_frame`` on."""
+    joint_maps = load("joint_maps")
+    names = [bone.name for bone in armature.pose.bones]
+    try:
+        jmap = joint_maps.detect(names)
+    except joint_maps.JointMapError as exc:
+        raise core_scene.InvalidInput(
+            f"React To: the bones of '{armature.name}' are not a skeleton FreeMotion knows ({exc})."
+        ) from exc
+    fps = scene.render.fps / scene.render.fps_base
+    heads = np.empty((frames, len(names), 3))
+    current = scene.frame_current, scene.frame_subframe
+    try:
+        for i in range(frames):
+            frame = start_frame + i * fps / MODEL_FPS
+            scene.frame_set(math.floor(frame), subframe=frame - math.floor(frame))
+            world = np.array(armature.matrix_world)
+            local = np.array([bone.head for bone in armature.pose.bones])
+            heads[i] = local @ world[:3, :3].T + world[:3, 3]
+    finally:
+        scene.frame_set(current[0], subframe=current[1])
+    return skeleton.blender_to_model(jmap.apply(heads, names))
