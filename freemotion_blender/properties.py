@@ -456,6 +456,14 @@ class FREEMOTION_PG_scene(bpy.types.PropertyGroup):
     crowd: PointerProperty(
         type=FREEMOTION_PG_crowd, name="Crowd", description="How Add Crowd lays out its characters"
     )
+    use_nla: BoolProperty(
+        name="Keys Into NLA Strips",
+        description=(
+            "Put each run's take into a new NLA strip at the character's start frame instead of "
+            "making it the rig's active action (layer, trim and blend takes with the NLA editor)"
+        ),
+        default=False,
+    )
     replace_last_take: BoolProperty(
         name="Replace Last Take",
         description=(

@@ -314,10 +314,13 @@ class _Written:
     """What :func:`apply` wrote so far, removed again if a later character fails."""
 
     objects: list = field(default_factory=list)
+    tracks: list = field(default_factory=list)  # (armature, NLA track) made for a take
     # (armature, new action, previous action, its slot, its fake-user flag before this run)
     actions: list = field(default_factory=list)
 
     def rollback(self, bpy_data) -> None:
+        for armature, track in reversed(self.tracks):
+            armature.animation_data.nla_tracks.remove(track)
         for armature, action, previous, previous_slot, fake_user in reversed(self.actions):
             animation = armature.animation_data
             if animation is not None:
@@ -348,6 +351,7 @@ def apply(context, plan: Plan, motions) -> str:
     scene = bpy.data.scenes.get(plan.scene) or context.scene
     scene_fps = scene.render.fps / scene.render.fps_base
     plant = plan.request.settings.plant_feet  # the rig is planted as the motion was, or not at all
+    use_nla = getattr(scene.freemotion, "use_nla", False)
     # First what can fail without touching the file: the targets (still there?) and their solves.
     targets, channels = [], []
     for character, motion in zip(plan.characters, motions, strict=True):
@@ -386,11 +390,21 @@ def apply(context, plan: Plan, motions) -> str:
                 armature, channels[k], character.name, character.start_frame, scene_fps, motion.fps
             )
             written.actions.append((armature, action, previous, previous_slot, fake_user))
+            if use_nla:  # the take as a strip of its own; the active action stays as it was
+                track = armature.animation_data.nla_tracks.new()
+                track.name = action.name
+                track.strips.new(action.name, int(character.start_frame), action)
+                written.tracks.append((armature, track))
+                armature.animation_data.action = previous
+                if previous is not None:
+                    if previous_slot is not None:
+                        armature.animation_data.action_slot = previous_slot
+                    previous.use_fake_user = fake_user  # still in use: no fake user needed
             keyed.append((k, character, armature, action))
     except Exception:
         written.rollback(bpy.data)
         raise
-    if getattr(scene.freemotion, "replace_last_take", False):
+    if getattr(scene.freemotion, "replace_last_take", False) and not use_nla:
         for _armature, _action, previous, _slot, _fake in written.actions:
             # Only a take FreeMotion wrote, and only where no object, strip or other user keeps it.
             if previous is not None and "freemotion_keys" in previous and previous.users == 1:

@@ -382,6 +382,7 @@ class FREEMOTION_PT_main(bpy.types.Panel):
             row = col.row()
             row.alert = status.is_error
             row.label(text=status.message, icon="ERROR" if status.is_error else "INFO")
+        col.prop(settings, "use_nla")
         row = col.row(align=True)
         row.prop(settings, "replace_last_take")
         row.operator(FREEMOTION_OT_remove_unused_actions.bl_idname, icon="TRASH")

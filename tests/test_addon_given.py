@@ -88,3 +88,36 @@ def test_a_new_take_of_one_character_leaves_the_others_untouched(tmp_path, tiny_
     assert r["given"] == [[31, 22, 3], [31, 22, 3]]  # the other two, over the 30 frames and one more
     assert r["kept"] == [True, True] and r["new_take"] and r["key_count"] > 100
     assert "both a character's armature and one it reacts to" in r["own"]
+
+
+NLA = """
+install(ZIP)
+prefs = bpy.context.preferences.addons[EXTENSION_MODULE].preferences
+prefs.checkpoint = CHECKPOINT
+rig = sys.modules[EXTENSION_MODULE + ".rig"]
+scene = bpy.context.scene
+fm = scene.freemotion
+hero = rig.create_rig("Hero")
+hero.animation_data_create()
+mine = bpy.data.actions.new("My own take")
+hero.animation_data.action = mine
+bpy.ops.freemotion.character_add()
+item = fm.characters[0]
+item.prompt, item.seconds, item.target, item.start_frame = "a person waves", 1.0, hero, 12
+fm.sampler.steps, fm.use_nla = 2, True
+assert bpy.ops.freemotion.generate() == {"FINISHED"}
+assert bpy.ops.freemotion.generate() == {"FINISHED"}
+animation = hero.animation_data
+RESULT["active"] = animation.action.name
+RESULT["strips"] = [[s.action.name, s.frame_start] for t in animation.nla_tracks for s in t.strips]
+"""
+
+
+def test_takes_can_go_into_nla_strips_leaving_the_active_action(tmp_path, tiny_checkpoint):
+    from addon_harness import build_zip, run_bpy
+
+    zip_path = build_zip(tmp_path / "dist")
+    r = run_bpy(f"ZIP = {str(zip_path)!r}\nCHECKPOINT = {str(tiny_checkpoint)!r}\n" + NLA, tmp_path)
+    assert r["active"] == "My own take"
+    assert len(r["strips"]) == 2 and all(start == 12.0 for _name, start in r["strips"])
+    assert len({name for name, _start in r["strips"]}) == 2  # two takes, two actions
