@@ -82,8 +82,7 @@ def add_crowd(context, crowd) -> list:
     except core_crowd.CrowdError as exc:
         raise core_scene.InvalidInput(str(exc)) from exc
     settings = context.scene.freemotion
-    if not settings.characters:
-        preferences.copy_sampler_defaults(settings.sampler, context)
+    preferences.start_sampler(settings, context)
     rng = np.random.default_rng(crowd.seed)
     if crowd.prompt_order == "RANDOM":
         chosen = [prompts[i] for i in rng.integers(len(prompts), size=len(points))]

@@ -71,6 +71,14 @@ def precision(context=None) -> str:
     return prefs.precision if prefs is not None else "auto"
 
 
+def start_sampler(settings, context=None) -> None:
+    """A scene's sampler settings start from the preferences once, with its first character; after
+    that they are the scene's own (emptying the list and adding again keeps them)."""
+    if not settings.sampler_started:
+        copy_sampler_defaults(settings.sampler, context)
+        settings.sampler_started = True
+
+
 def copy_sampler_defaults(sampler, context=None) -> None:
     """Set a scene's sampler settings to the defaults of the preferences (or the built-in ones)."""
     prefs = get(context)

@@ -456,6 +456,25 @@ class FREEMOTION_PG_scene(bpy.types.PropertyGroup):
     crowd: PointerProperty(
         type=FREEMOTION_PG_crowd, name="Crowd", description="How Add Crowd lays out its characters"
     )
+    sampler_started: BoolProperty(
+        name="Sampler Started",
+        description="The sampler settings were taken from the preferences (once, with the first character)",
+        default=False,
+        options={"HIDDEN"},
+    )
+    extend_frame_range: BoolProperty(
+        name="Extend Frame Range",
+        description="After a run, extend the scene's end frame to the last generated key (never shortens it)",
+        default=True,
+    )
+    in_place: BoolProperty(
+        name="In Place",
+        description=(
+            "Key the motion without its travel over the ground: the hips keep their height and sway "
+            "but stay over the start point (for game-style locomotion cycles)"
+        ),
+        default=False,
+    )
     use_nla: BoolProperty(
         name="Keys Into NLA Strips",
         description=(

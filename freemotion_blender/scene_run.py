@@ -17,7 +17,7 @@ object's -Y axis (the front view), which is model heading 0.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -352,6 +352,8 @@ def apply(context, plan: Plan, motions) -> str:
     scene_fps = scene.render.fps / scene.render.fps_base
     plant = plan.request.settings.plant_feet  # the rig is planted as the motion was, or not at all
     use_nla = getattr(scene.freemotion, "use_nla", False)
+    if getattr(scene.freemotion, "in_place", False):
+        motions = [in_place(m) for m in motions]
     # First what can fail without touching the file: the targets (still there?) and their solves.
     targets, channels = [], []
     for character, motion in zip(plan.characters, motions, strict=True):
@@ -414,9 +416,30 @@ def apply(context, plan: Plan, motions) -> str:
         item = _character_item(scene, k if character.index is None else character.index, character)
         if item is not None and item.target is None:
             item.target = armature
+    if getattr(scene.freemotion, "extend_frame_range", False):
+        last = max(
+            c.start_frame + math.ceil((len(m.positions) - 1) * scene_fps / m.fps)
+            for c, m in zip(plan.characters, motions, strict=True)
+        )
+        scene.frame_end = max(scene.frame_end, last)
     plan.keyed = [armature.name for _k, _c, armature, _action in keyed]
     names = ", ".join(f"{armature.name} ({action.name})" for _k, _c, armature, action in keyed)
     return f"Keyed {len(keyed)} character{'s' if len(keyed) != 1 else ''}: {names}"
+
+
+IN_PLACE_SMOOTHING = 15.0  # frames (σ): the travel taken out; the faster sway of the hips stays
+
+
+def in_place(motion):
+    """``motion`` without its travel over the ground: the pelvis path low-passed over half a
+    second is taken out of every joint (rigidly, per frame), so the body stays over its start."""
+    root = motion.root_translation
+    t = np.arange(len(root), dtype=np.float64)
+    weights = np.exp(-0.5 * ((t[:, None] - t[None]) / IN_PLACE_SMOOTHING) ** 2)
+    travel = (weights / weights.sum(1, keepdims=True)) @ root[:, [0, 2]]
+    shift = np.zeros_like(root)
+    shift[:, [0, 2]] = travel - travel[:1]
+    return replace(motion, positions=motion.positions - shift[:, None], root_translation=root - shift)
 
 
 def _character_item(scene, index: int, character: CharacterPlan):

@@ -47,8 +47,7 @@ class FREEMOTION_OT_character_add(bpy.types.Operator):
 
     def execute(self, context):
         settings = _settings(context)
-        if not settings.characters:
-            preferences.copy_sampler_defaults(settings.sampler, context)
+        preferences.start_sampler(settings, context)
         item = settings.characters.add()
         item.name = unique_name(settings.characters, f"Character {len(settings.characters)}", skip=item)
         item.seed = len(settings.characters) - 1  # a different take for each new character
@@ -382,6 +381,9 @@ class FREEMOTION_PT_main(bpy.types.Panel):
             row = col.row()
             row.alert = status.is_error
             row.label(text=status.message, icon="ERROR" if status.is_error else "INFO")
+        row = col.row(align=True)
+        row.prop(settings, "in_place")
+        row.prop(settings, "extend_frame_range")
         col.prop(settings, "use_nla")
         row = col.row(align=True)
         row.prop(settings, "replace_last_take")
