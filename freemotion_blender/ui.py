@@ -38,6 +38,17 @@ def unique_name(characters, base: str, skip=None) -> str:
     return name
 
 
+def move_active(owner, collection: str, active: str, direction: str) -> set[str]:
+    """Move the active entry of ``owner.<collection>`` one place up or down, keeping it active."""
+    items, index = getattr(owner, collection), getattr(owner, active)
+    other = index - 1 if direction == "UP" else index + 1
+    if not (0 <= index < len(items) and 0 <= other < len(items)):
+        return {"CANCELLED"}
+    items.move(index, other)
+    setattr(owner, active, other)
+    return {"FINISHED"}
+
+
 class FREEMOTION_OT_character_add(bpy.types.Operator):
     """Add a character; characters are generated in list order, each reacting to those above it"""
 
@@ -93,14 +104,7 @@ class FREEMOTION_OT_character_move(bpy.types.Operator):
         return len(_settings(context).characters) > 1
 
     def execute(self, context):
-        settings = _settings(context)
-        index = settings.active_index
-        other = index - 1 if self.direction == "UP" else index + 1
-        if not (0 <= index < len(settings.characters) and 0 <= other < len(settings.characters)):
-            return {"CANCELLED"}
-        settings.characters.move(index, other)
-        settings.active_index = other
-        return {"FINISHED"}
+        return move_active(_settings(context), "characters", "active_index", self.direction)
 
 
 class FREEMOTION_OT_character_duplicate(bpy.types.Operator):
@@ -209,14 +213,7 @@ class FREEMOTION_OT_action_move(bpy.types.Operator):
         return item is not None and len(item.actions) > 1
 
     def execute(self, context):
-        item = _active_character(context)
-        index = item.active_action
-        other = index - 1 if self.direction == "UP" else index + 1
-        if not (0 <= index < len(item.actions) and 0 <= other < len(item.actions)):
-            return {"CANCELLED"}
-        item.actions.move(index, other)
-        item.active_action = other
-        return {"FINISHED"}
+        return move_active(_active_character(context), "actions", "active_action", self.direction)
 
 
 class FREEMOTION_OT_given_add(bpy.types.Operator):

@@ -38,6 +38,14 @@ def tiny_checkpoint(tmp_path_factory) -> Path:
     return weights
 
 
+@pytest.fixture(scope="session")
+def extension_zip(tmp_path_factory) -> Path:
+    """The extension zip that build.py makes, built once for every add-on test of the run."""
+    from addon_harness import build_zip
+
+    return build_zip(tmp_path_factory.mktemp("dist"))
+
+
 @pytest.fixture
 def empty_scene():
     """Blender's empty factory scene, fresh for the test (real-bpy tests of the add-on's parts)."""

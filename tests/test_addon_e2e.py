@@ -14,14 +14,9 @@ import zipfile
 
 import numpy as np
 import pytest
-from addon_harness import REPO, bpy_env, build_zip, run_bpy
+from addon_harness import REPO, bpy_env, run_bpy
 
 pytestmark = pytest.mark.bpy
-
-
-@pytest.fixture(scope="module")
-def extension_zip(tmp_path_factory):
-    return build_zip(tmp_path_factory.mktemp("dist"))
 
 
 SCENE = """

@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 import pytest
-from addon_harness import REPO, bpy_env
+from addon_harness import REPO, bpy_env, run_bpy
 
 pytestmark = [pytest.mark.bpy, pytest.mark.slow]
 
@@ -80,11 +80,8 @@ RESULT["own"] = error_of(bpy.ops.freemotion.generate)
 """
 
 
-def test_a_new_take_of_one_character_leaves_the_others_untouched(tmp_path, tiny_checkpoint):
-    from addon_harness import build_zip, run_bpy
-
-    zip_path = build_zip(tmp_path / "dist")
-    r = run_bpy(f"ZIP = {str(zip_path)!r}\nCHECKPOINT = {str(tiny_checkpoint)!r}\n" + AGAIN, tmp_path)
+def test_a_new_take_of_one_character_leaves_the_others_untouched(extension_zip, tmp_path, tiny_checkpoint):
+    r = run_bpy(f"ZIP = {str(extension_zip)!r}\nCHECKPOINT = {str(tiny_checkpoint)!r}\n" + AGAIN, tmp_path)
     assert r["given"] == [[31, 22, 3], [31, 22, 3]]  # the other two, over the 30 frames and one more
     assert r["kept"] == [True, True] and r["new_take"] and r["key_count"] > 100
     assert "both a character's armature and one it reacts to" in r["own"]
@@ -113,11 +110,8 @@ RESULT["strips"] = [[s.action.name, s.frame_start] for t in animation.nla_tracks
 """
 
 
-def test_takes_can_go_into_nla_strips_leaving_the_active_action(tmp_path, tiny_checkpoint):
-    from addon_harness import build_zip, run_bpy
-
-    zip_path = build_zip(tmp_path / "dist")
-    r = run_bpy(f"ZIP = {str(zip_path)!r}\nCHECKPOINT = {str(tiny_checkpoint)!r}\n" + NLA, tmp_path)
+def test_takes_can_go_into_nla_strips_leaving_the_active_action(extension_zip, tmp_path, tiny_checkpoint):
+    r = run_bpy(f"ZIP = {str(extension_zip)!r}\nCHECKPOINT = {str(tiny_checkpoint)!r}\n" + NLA, tmp_path)
     assert r["active"] == "My own take"
     assert len(r["strips"]) == 2 and all(start == 12.0 for _name, start in r["strips"])
     assert len({name for name, _start in r["strips"]}) == 2  # two takes, two actions

@@ -10,7 +10,6 @@ import subprocess
 import sys
 import tomllib
 import zipfile
-from pathlib import Path
 
 import pytest
 from addon_harness import REPO, SITE_PACKAGES, build_zip, no_torch_python, run_bpy
@@ -20,11 +19,6 @@ BL_EXT = SITE_PACKAGES / "bpy" / "4.5" / "scripts" / "addons_core" / "bl_pkg" / 
 VALID_TAGS = (
     SITE_PACKAGES / "bpy" / "4.5" / "scripts" / "modules" / "_bpy_internal" / "extensions" / "tags.py"
 )
-
-
-@pytest.fixture(scope="module")
-def extension_zip(tmp_path_factory) -> Path:
-    return build_zip(tmp_path_factory.mktemp("dist"))
 
 
 def test_zip_holds_one_package_with_core_inside(extension_zip):

@@ -5,14 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from addon_harness import build_zip, run_bpy
+from addon_harness import run_bpy
 
 pytestmark = pytest.mark.bpy
-
-
-@pytest.fixture(scope="module")
-def extension_zip(tmp_path_factory):
-    return build_zip(tmp_path_factory.mktemp("dist"))
 
 
 OPTIONS = """
