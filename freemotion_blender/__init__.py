@@ -24,8 +24,9 @@ def _classes() -> tuple:
 def register() -> None:
     import bpy
 
-    from . import properties
+    from . import preferences, properties
 
+    preferences.use_private_packages()  # torch, if the preferences' installer put it there
     for cls in _classes():
         bpy.utils.register_class(cls)
     properties.register_properties()
