@@ -10,13 +10,14 @@ from __future__ import annotations
 
 
 def _classes() -> tuple:
-    from . import crowd, operators, preferences, properties, ui
+    from . import bone_map_editor, crowd, operators, preferences, properties, ui
 
     return (
         *properties.classes,
         *preferences.classes,
         *operators.classes,
         *crowd.classes,
+        *bone_map_editor.classes,
         *ui.classes,
     )
 

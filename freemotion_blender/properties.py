@@ -46,6 +46,17 @@ def _is_empty(_self, obj) -> bool:
     return obj.type == "EMPTY"
 
 
+class FREEMOTION_PG_bone_pair(bpy.types.PropertyGroup):
+    """One row of a character's bone map: a joint of FreeMotion's body and the rig's bone for it."""
+
+    joint: StringProperty(name="Joint", description="The joint of FreeMotion's 22-joint body", default="")
+    bone: StringProperty(
+        name="Bone",
+        description="The armature's bone that turns at this joint (empty: not mapped)",
+        default="",
+    )
+
+
 class FREEMOTION_PG_action(bpy.types.PropertyGroup):
     """One more thing a character does after its prompt, in list order (core.sequence)."""
 
@@ -118,6 +129,16 @@ class FREEMOTION_PG_character(bpy.types.PropertyGroup):
         description="Armature to key; leave empty to create a new FreeMotion rig for this character",
         type=bpy.types.Object,
         poll=_is_armature,
+    )
+    use_bone_map: BoolProperty(
+        name="Edit Bone Map",
+        description="Drive the armature through the bone map edited here instead of the detected one",
+        default=False,
+    )
+    bone_pairs: CollectionProperty(
+        type=FREEMOTION_PG_bone_pair,
+        name="Bone Map",
+        description="Joint -> bone rows of the edited bone map (saved with the .blend)",
     )
     bone_map_file: StringProperty(
         name="Bone Map",
@@ -513,6 +534,7 @@ class FREEMOTION_PG_status(bpy.types.PropertyGroup):
 
 
 classes = (
+    FREEMOTION_PG_bone_pair,
     FREEMOTION_PG_action,
     FREEMOTION_PG_character,
     FREEMOTION_PG_sampler,

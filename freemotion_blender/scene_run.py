@@ -158,7 +158,7 @@ def build_plan(scene, only: int | None = None) -> Plan:
                     "give each character its own armature."
                 )
             used_targets[target.name] = label
-            bone_map = _bone_map(label, target, item.bone_map_file.strip())
+            bone_map = _bone_map(label, target, item.bone_map_file.strip(), item)
             target_name = target.name
         path = None
         if item.path is not None:
@@ -242,11 +242,18 @@ def _given_people(scene, people, characters, only) -> list[np.ndarray]:
     return [rig_positions(scene, armature, start, frames) for armature in dict.fromkeys(rigs)]
 
 
-def _bone_map(label: str, armature, path: str = ""):
-    """The armature's bone map: from the character's JSON file if it names one, else detected."""
+def _bone_map(label: str, armature, path: str = "", item=None):
+    """The armature's bone map: the one edited in the panel if it is on, else the character's JSON
+    file if it names one, else detected."""
     import bpy
 
     try:
+        if item is not None and item.use_bone_map:
+            from .bone_map_editor import edited_map
+
+            bone_map = edited_map(item)
+            bone_maps.validate(bone_map, armature)
+            return bone_map
         if not path:
             return bone_maps.detect_bone_map(armature)
         bone_map = bone_maps.load_bone_map(bpy.path.abspath(path))

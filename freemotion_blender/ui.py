@@ -9,7 +9,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import EnumProperty
 
-from . import bone_maps, preferences, properties
+from . import bone_map_editor, bone_maps, preferences, properties
 from .operators import FREEMOTION_OT_cancel, FREEMOTION_OT_generate, FREEMOTION_OT_remove_unused_actions
 
 
@@ -17,9 +17,12 @@ def _settings(context):
     return context.scene.freemotion
 
 
-def rig_status(armature, bone_map_file: str = "") -> tuple[str, str]:
-    """(text, icon) of the character box's line about its rig: the bone map file it names, or the
-    preset the retargeter detects on it (the detection Generate runs), or that none fits."""
+def rig_status(armature, bone_map_file: str = "", edited: bool = False) -> tuple[str, str]:
+    """(text, icon) of the character box's line about its rig: the edited bone map, the bone map
+    file it names, or the preset the retargeter detects on it (the detection Generate runs), or
+    that none fits."""
+    if edited:
+        return "Bone map: edited here", "GREASEPENCIL"
     if bone_map_file.strip():
         return f"Bone map: {bpy.path.basename(bone_map_file.strip())}", "FILE"
     try:
@@ -346,9 +349,10 @@ class FREEMOTION_PT_main(bpy.types.Panel):
             if item.target is None:
                 box.label(text="A new rig will be created", icon="INFO")
             else:
-                text, icon = rig_status(item.target, item.bone_map_file)
+                text, icon = rig_status(item.target, item.bone_map_file, item.use_bone_map)
                 box.label(text=text, icon=icon)
                 box.prop(item, "bone_map_file")
+                bone_map_editor.draw(box, item)
             box.prop(item, "path")
             box.prop(item, "waypoints")
             box.prop(item, "placement")

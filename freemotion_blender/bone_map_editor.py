@@ -1,0 +1,134 @@
+"""The bone map editor of a character's box: the 22 joints, a bone picker each, prefilled from
+detection, saved with the .blend, exported to and imported from the JSON that bone_maps reads.
+
+A rig FreeMotion does not recognise is mapped here instead of in a hand-written file.
+"""
+
+from __future__ import annotations
+
+import bpy
+from bpy.props import StringProperty
+
+from . import bone_maps
+from ._core import skeleton
+
+
+def active_character(context):
+    settings = context.scene.freemotion
+    if 0 <= settings.active_index < len(settings.characters):
+        return settings.characters[settings.active_index]
+    return None
+
+
+def edited_map(item) -> bone_maps.BoneMap:
+    """The character's edited map (BoneMapError when a required joint is left empty)."""
+    return bone_maps.from_dict({pair.joint: pair.bone.strip() for pair in item.bone_pairs}, name="edited")
+
+
+def fill(item, bones: dict[str, str]) -> None:
+    item.bone_pairs.clear()
+    for joint in skeleton.JOINT_NAMES:
+        pair = item.bone_pairs.add()
+        pair.joint, pair.bone = joint, bones.get(joint, "")
+
+
+class _CharacterWithRig:
+    @classmethod
+    def poll(cls, context):
+        item = active_character(context)
+        return item is not None and item.target is not None
+
+
+class FREEMOTION_OT_bone_map_fill(_CharacterWithRig, bpy.types.Operator):
+    """Fill the bone map from the rig's detected preset (or from its Bone Map file), or leave the
+    rows empty when nothing fits"""
+
+    bl_idname = "freemotion.bone_map_fill"
+    bl_label = "Fill From Rig"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        item = active_character(context)
+        try:
+            if item.bone_map_file.strip():
+                found = bone_maps.load_bone_map(bpy.path.abspath(item.bone_map_file.strip()))
+            else:
+                found = bone_maps.detect_bone_map(item.target)
+            bones = found.bones
+        except bone_maps.BoneMapError as exc:
+            bones = {}
+            self.report({"WARNING"}, f"Nothing to fill from ({exc}); pick the bones by hand")
+        fill(item, bones)
+        item.use_bone_map = True
+        return {"FINISHED"}
+
+
+class FREEMOTION_OT_bone_map_export(_CharacterWithRig, bpy.types.Operator):
+    """Write the edited bone map to a JSON file (joint -> bone), for other scenes and the CLI"""
+
+    bl_idname = "freemotion.bone_map_export"
+    bl_label = "Export Bone Map"
+
+    filepath: StringProperty(name="File Path", description="The JSON file to write", subtype="FILE_PATH")
+    filter_glob: StringProperty(default="*.json", options={"HIDDEN"})
+
+    def invoke(self, context, event):
+        self.filepath = f"{active_character(context).target.name}_bone_map.json"
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
+    def execute(self, context):
+        try:
+            bone_maps.save_bone_map(edited_map(active_character(context)), bpy.path.abspath(self.filepath))
+        except (bone_maps.BoneMapError, OSError) as exc:
+            self.report({"ERROR"}, f"The bone map was not written: {exc}")
+            return {"CANCELLED"}
+        return {"FINISHED"}
+
+
+class FREEMOTION_OT_bone_map_import(_CharacterWithRig, bpy.types.Operator):
+    """Read a bone map JSON file (joint -> bone) into the editor"""
+
+    bl_idname = "freemotion.bone_map_import"
+    bl_label = "Import Bone Map"
+    bl_options = {"REGISTER", "UNDO"}
+
+    filepath: StringProperty(name="File Path", description="The JSON file to read", subtype="FILE_PATH")
+    filter_glob: StringProperty(default="*.json", options={"HIDDEN"})
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
+    def execute(self, context):
+        try:
+            bone_map = bone_maps.load_bone_map(bpy.path.abspath(self.filepath))
+        except bone_maps.BoneMapError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        item = active_character(context)
+        fill(item, bone_map.bones)
+        item.use_bone_map = True
+        return {"FINISHED"}
+
+
+def draw(layout, item) -> None:
+    """The editor in the character's box (for a character with an armature)."""
+    row = layout.row(align=True)
+    row.prop(item, "use_bone_map")
+    row.operator(FREEMOTION_OT_bone_map_fill.bl_idname, text="", icon="FILE_REFRESH")
+    row.operator(FREEMOTION_OT_bone_map_import.bl_idname, text="", icon="IMPORT")
+    row.operator(FREEMOTION_OT_bone_map_export.bl_idname, text="", icon="EXPORT")
+    if not item.use_bone_map:
+        return
+    if not item.bone_pairs:
+        layout.label(text="Fill From Rig to start the map", icon="INFO")
+    col = layout.column(align=True)
+    for pair in item.bone_pairs:
+        row = col.row(align=True)
+        row.alert = bool(pair.bone) and pair.bone not in item.target.data.bones
+        row.label(text=pair.joint.replace("_", " "))
+        row.prop_search(pair, "bone", item.target.data, "bones", text="")
+
+
+classes = (FREEMOTION_OT_bone_map_fill, FREEMOTION_OT_bone_map_export, FREEMOTION_OT_bone_map_import)
