@@ -123,7 +123,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         action="store_true",
         help="replace --out and --preview where they exist (without it an existing file is never touched)",
     )
-    parser.add_argument("--preview", type=Path, default=None, help="write a PNG contact sheet of the motion")
+    parser.add_argument(
+        "--preview",
+        type=Path,
+        default=None,
+        help="write a PNG contact sheet of the motion, and beside it an MP4 of the whole scene (.mp4)",
+    )
     parser.add_argument("--bvh-dir", type=Path, default=None, help="write one BVH file per character here")
     args = parser.parse_args(argv)
     args.actions = []  # per character: [(prompt, seconds or None: --seconds)]
@@ -187,7 +192,8 @@ def check_args(args: argparse.Namespace) -> None:
                 f"--checkpoint {args.checkpoint}: {' and '.join(missing)} not found (a checkpoint is "
                 "a .safetensors file with its .json beside it)."
             )
-    for flag, path in (("--out", args.out), ("--preview", args.preview)):
+    video = preview_video(args.preview) if args.preview is not None else None
+    for flag, path in (("--out", args.out), ("--preview", args.preview), ("--preview", video)):
         if path is not None and path.exists() and not args.overwrite:
             raise core_scene.InvalidInput(
                 f"{flag} {path} already exists; nothing was changed. Name another file, or pass "
@@ -381,6 +387,37 @@ def render_preview(scene, frames: list[int], path: Path) -> Path:
     return path
 
 
+VIDEO_FPS = 15  # every other frame of the 30 fps scene: a short file, played at the real speed
+
+
+def preview_video(preview: Path) -> Path:
+    return preview.with_suffix(".mp4")
+
+
+def render_video(scene, path: Path) -> Path:
+    """A Workbench MP4 (H.264) of the scene's frame range at VIDEO_FPS, written to ``path``
+    through a temporary file beside it (renamed once complete)."""
+    import bpy
+
+    render = scene.render
+    fps, step, out = render.fps, scene.frame_step, str(render.filepath)
+    tmp = path.with_name(f".{path.stem}.partial.mp4")
+    try:
+        render.image_settings.file_format = "FFMPEG"
+        render.ffmpeg.format, render.ffmpeg.codec = "MPEG4", "H264"
+        render.ffmpeg.constant_rate_factor = "MEDIUM"
+        scene.frame_step = max(1, round(fps / VIDEO_FPS))
+        render.fps = round(fps / scene.frame_step)
+        render.use_file_extension = False
+        render.filepath = str(tmp)
+        bpy.ops.render.render(animation=True, scene=scene.name)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+        render.fps, scene.frame_step, render.filepath = fps, step, out
+    return path
+
+
 # -- main -------------------------------------------------------------------------------------------------
 
 
@@ -451,6 +488,7 @@ def generate(args: argparse.Namespace) -> dict:
         )
         args.preview.parent.mkdir(parents=True, exist_ok=True)
         result["preview"] = render_preview(scene, frames, args.preview.resolve())
+        result["video"] = render_video(scene, preview_video(args.preview.resolve()))
     return result
 
 
@@ -483,6 +521,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"freemotion: wrote {path}")
     if "preview" in result:
         print(f"freemotion: rendered {result['preview']}")
+        print(f"freemotion: rendered {result['video']}")
     return 0
 
 

@@ -291,6 +291,9 @@ RESULT["actions"] = [o.animation_data.action.name if o.animation_data and o.anim
                      for o in arms]
 RESULT["frames"] = [scene.frame_start, scene.frame_end, scene.render.fps]
 RESULT["camera"] = scene.camera is not None
+video = bpy.data.movieclips.load(VIDEO)
+RESULT["video"] = [video.frame_duration, list(video.size), video.fps]
+RESULT["bodies"] = sorted(o.parent.name for o in scene.objects if o.type == 'MESH' and o.parent)
 """
 
 
@@ -306,8 +309,11 @@ def _check_cli_outputs(tmp_path, proc, characters: int, seconds: float):
         clip = bvh.read(f)
         assert len(clip.names) == 22 and clip.num_frames == round(seconds * 30)
     assert preview.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    r = run_bpy(f"BLEND = {str(blend)!r}\n" + READ_BACK, tmp_path, name="read_back")
+    video = tmp_path / "preview.mp4"  # beside the contact sheet: the whole scene at 15 fps
+    r = run_bpy(f"BLEND = {str(blend)!r}\nVIDEO = {str(video)!r}\n" + READ_BACK, tmp_path, name="read_back")
     assert r["armatures"] == characters and all(r["actions"])
+    assert r["video"] == [round(seconds * 15), [480, 360], 15.0]
+    assert len(r["bodies"]) == characters  # every created rig carries its mannequin
     assert r["frames"] == [1, round(seconds * 30), 30] and r["camera"]
 
 
