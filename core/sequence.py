@@ -14,8 +14,9 @@ import torch
 
 from . import layout, motion
 from .rotations import heading_of, y_rotation
+from .scene import SEQUENCE_OVERLAP
 
-OVERLAP = 20  # frames (2/3 s) of the motion so far that a next action starts from
+OVERLAP = SEQUENCE_OVERLAP  # frames (2/3 s) of the motion so far that a next action starts from
 BLEND = 20  # frames after the overlap over which the body eases from its held pose into the new action
 
 

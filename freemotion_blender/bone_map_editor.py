@@ -13,13 +13,6 @@ from . import bone_maps
 from ._core import skeleton
 
 
-def active_character(context):
-    settings = context.scene.freemotion
-    if 0 <= settings.active_index < len(settings.characters):
-        return settings.characters[settings.active_index]
-    return None
-
-
 def edited_map(item) -> bone_maps.BoneMap:
     """The character's edited map (BoneMapError when a required joint is left empty)."""
     return bone_maps.from_dict({pair.joint: pair.bone.strip() for pair in item.bone_pairs}, name="edited")
@@ -35,7 +28,7 @@ def fill(item, bones: dict[str, str]) -> None:
 class _CharacterWithRig:
     @classmethod
     def poll(cls, context):
-        item = active_character(context)
+        item = context.scene.freemotion.active_character()
         return item is not None and item.target is not None
 
 
@@ -48,7 +41,7 @@ class FREEMOTION_OT_bone_map_fill(_CharacterWithRig, bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     def execute(self, context):
-        item = active_character(context)
+        item = context.scene.freemotion.active_character()
         try:
             if item.bone_map_file.strip():
                 found = bone_maps.load_bone_map(bpy.path.abspath(item.bone_map_file.strip()))
@@ -73,13 +66,14 @@ class FREEMOTION_OT_bone_map_export(_CharacterWithRig, bpy.types.Operator):
     filter_glob: StringProperty(default="*.json", options={"HIDDEN"})
 
     def invoke(self, context, event):
-        self.filepath = f"{active_character(context).target.name}_bone_map.json"
+        self.filepath = f"{context.scene.freemotion.active_character().target.name}_bone_map.json"
         context.window_manager.fileselect_add(self)
         return {"RUNNING_MODAL"}
 
     def execute(self, context):
         try:
-            bone_maps.save_bone_map(edited_map(active_character(context)), bpy.path.abspath(self.filepath))
+            bone_map = edited_map(context.scene.freemotion.active_character())
+            bone_maps.save_bone_map(bone_map, bpy.path.abspath(self.filepath))
         except (bone_maps.BoneMapError, OSError) as exc:
             self.report({"ERROR"}, f"The bone map was not written: {exc}")
             return {"CANCELLED"}
@@ -106,7 +100,7 @@ class FREEMOTION_OT_bone_map_import(_CharacterWithRig, bpy.types.Operator):
         except bone_maps.BoneMapError as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
-        item = active_character(context)
+        item = context.scene.freemotion.active_character()
         fill(item, bone_map.bones)
         item.use_bone_map = True
         return {"FINISHED"}

@@ -69,7 +69,7 @@ class FREEMOTION_PG_action(bpy.types.PropertyGroup):
         name="Length",
         description=(
             f"Length of this action in seconds ({core_scene.MIN_SECONDS:g}-"
-            f"{(core_scene.MAX_SECONDS * 30 - 20) / 30:g} s: it also holds the last 2/3 s of the "
+            f"{core_scene.MAX_NEXT_SECONDS:.2f} s: it also holds the last 2/3 s of the "
             "action before it; Generate refuses other lengths instead of changing them)"
         ),
         default=4.0,
@@ -504,6 +504,13 @@ class FREEMOTION_PG_scene(bpy.types.PropertyGroup):
         ),
         default=False,
     )
+
+    def active_character(self):
+        """The character shown in the panel, or None."""
+        if 0 <= self.active_index < len(self.characters):
+            return self.characters[self.active_index]
+        return None
+
     replace_last_take: BoolProperty(
         name="Replace Last Take",
         description=(

@@ -41,6 +41,17 @@ def unique_name(characters, base: str, skip=None) -> str:
     return name
 
 
+def remove_active(owner, collection: str, active: str) -> set[str]:
+    """Remove the active entry of ``owner.<collection>``; the next one (or the last) becomes active."""
+    items = getattr(owner, collection)
+    index = min(getattr(owner, active), len(items) - 1)
+    if index < 0:
+        return {"CANCELLED"}
+    items.remove(index)
+    setattr(owner, active, max(0, min(index, len(items) - 1)))
+    return {"FINISHED"}
+
+
 def move_active(owner, collection: str, active: str, direction: str) -> set[str]:
     """Move the active entry of ``owner.<collection>`` one place up or down, keeping it active."""
     items, index = getattr(owner, collection), getattr(owner, active)
@@ -81,11 +92,7 @@ class FREEMOTION_OT_character_remove(bpy.types.Operator):
         return len(_settings(context).characters) > 0
 
     def execute(self, context):
-        settings = _settings(context)
-        index = min(settings.active_index, len(settings.characters) - 1)
-        settings.characters.remove(index)
-        settings.active_index = max(0, min(index, len(settings.characters) - 1))
-        return {"FINISHED"}
+        return remove_active(_settings(context), "characters", "active_index")
 
 
 class FREEMOTION_OT_character_move(bpy.types.Operator):
@@ -152,13 +159,6 @@ class FREEMOTION_OT_character_duplicate(bpy.types.Operator):
         return {"FINISHED"}
 
 
-def _active_character(context):
-    settings = _settings(context)
-    if 0 <= settings.active_index < len(settings.characters):
-        return settings.characters[settings.active_index]
-    return None
-
-
 class FREEMOTION_OT_action_add(bpy.types.Operator):
     """Add an action the active character does after the ones before it"""
 
@@ -168,10 +168,10 @@ class FREEMOTION_OT_action_add(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return _active_character(context) is not None
+        return _settings(context).active_character() is not None
 
     def execute(self, context):
-        item = _active_character(context)
+        item = _settings(context).active_character()
         item.actions.add()
         item.active_action = len(item.actions) - 1
         return {"FINISHED"}
@@ -186,14 +186,11 @@ class FREEMOTION_OT_action_remove(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        item = _active_character(context)
+        item = _settings(context).active_character()
         return item is not None and 0 <= item.active_action < len(item.actions)
 
     def execute(self, context):
-        item = _active_character(context)
-        item.actions.remove(item.active_action)
-        item.active_action = max(0, min(item.active_action, len(item.actions) - 1))
-        return {"FINISHED"}
+        return remove_active(_settings(context).active_character(), "actions", "active_action")
 
 
 class FREEMOTION_OT_action_move(bpy.types.Operator):
@@ -212,11 +209,11 @@ class FREEMOTION_OT_action_move(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        item = _active_character(context)
+        item = _settings(context).active_character()
         return item is not None and len(item.actions) > 1
 
     def execute(self, context):
-        return move_active(_active_character(context), "actions", "active_action", self.direction)
+        return move_active(_settings(context).active_character(), "actions", "active_action", self.direction)
 
 
 class FREEMOTION_OT_given_add(bpy.types.Operator):
@@ -250,10 +247,7 @@ class FREEMOTION_OT_given_remove(bpy.types.Operator):
         return 0 <= settings.active_given < len(settings.react_to)
 
     def execute(self, context):
-        settings = _settings(context)
-        settings.react_to.remove(settings.active_given)
-        settings.active_given = max(0, min(settings.active_given, len(settings.react_to) - 1))
-        return {"FINISHED"}
+        return remove_active(_settings(context), "react_to", "active_given")
 
 
 class FREEMOTION_OT_sampler_defaults(bpy.types.Operator):
