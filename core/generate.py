@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from . import layout, motion, planting, sequence
+from . import floor, layout, motion, planting, proportions, sequence
 from .conditioning import nearest_people, pelvis_ground
 from .model.checkpoint import Checkpoint, load_checkpoint
 from .model.control import (
@@ -311,7 +311,11 @@ class Generator:
                 hook,
                 generator=gen,
             )
-        return self.normalizer.denormalize(x0[0].numpy().astype(np.float64))
+        feats = self.normalizer.denormalize(x0[0].numpy().astype(np.float64))
+        if not settings.keep_proportions:
+            return feats
+        start = len(prefix) if prefix is not None else 0
+        return proportions.onto_skeleton(feats, start)
 
     def _reconciled(self, x0: torch.Tensor) -> torch.Tensor:
         """core.motion.reconcile on a normalised batch [B, T, 262]."""
@@ -480,10 +484,7 @@ class Generator:
 
     @staticmethod
     def _to_world(feats: np.ndarray, text: str, R_world, t_world, plant: bool = True) -> PersonMotion:
-        positions = motion.positions_from_features(feats) @ R_world.T + t_world
-        # Stand on the floor: the lowest joint of the clip's typical frame touches y = 0.
-        lowest = positions[..., 1].min(axis=1)
-        positions[..., 1] -= np.percentile(lowest, 10)
+        positions = floor.grounded(motion.positions_from_features(feats) @ R_world.T + t_world)
         dec = motion.decode(np.concatenate([positions.reshape(len(positions), -1), feats[:, 66:]], -1))
         # The network's joints may stretch bones by a few millimetres from frame to frame; the
         # returned joints are their projection onto one rigid skeleton, exactly what a rig keys.
