@@ -53,7 +53,8 @@ def onto_skeleton(features: np.ndarray, start: int = 0) -> np.ndarray:
     P = f[start:, layout.POSITIONS].reshape(T - start, -1, 3)
     fitted = motion.fit_offsets(P)
     lengths = np.linalg.norm(fitted, axis=-1, keepdims=True)
-    offsets = np.divide(fitted, lengths, out=np.zeros_like(fitted), where=lengths > 0) * _REST_LENGTHS[:, None]
+    directions = np.divide(fitted, lengths, out=np.zeros_like(fitted), where=lengths > 0)
+    offsets = directions * _REST_LENGTHS[:, None]
     Q = motion.forward_kinematics(motion.inverse_kinematics(P, fitted), P[:, 0], offsets)
     Q[..., 1] -= _drop(Q, P)[:, None]
     across = Q[:, LEGS[1][0]] - Q[:, LEGS[0][0]]
