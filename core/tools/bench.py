@@ -9,6 +9,8 @@ same float type. Numbers are for this machine at this moment: compare ratios, no
 8, 16 and 32 people x 4 s laid out as Add Crowd does (scattered 1 m apart): total and per-person
 cost, the last four people's cost against persons 2-5 (bounded conditioning keeps it flat), and the
 process's peak memory; ``--everyone`` adds the same crowds conditioned on everyone before them.
+Each crowd runs ``--repeats`` times (the same work each time) and each person's cost is its
+fastest run: on a shared CPU one run's per-person times vary by a third.
 """
 
 from __future__ import annotations
@@ -98,7 +100,7 @@ def per_person_seconds(gen: Generator, request: SceneRequest) -> list[float]:
     return [b - a for a, b in zip(marks[:-1], marks[1:], strict=True)]
 
 
-def crowd_bench(gen: Generator, sizes: list[int], steps: int, everyone: bool) -> None:
+def crowd_bench(gen: Generator, sizes: list[int], steps: int, everyone: bool, repeats: int = 2) -> None:
     default = SamplerSettings().max_conditions
     modes = [default] + ([0] if everyone else [])
     print(
@@ -107,7 +109,8 @@ def crowd_bench(gen: Generator, sizes: list[int], steps: int, everyone: bool) ->
     )
     for k in modes:  # bounded first: the peak memory column is the process's peak so far
         for n in sizes:
-            cost = per_person_seconds(gen, crowd_request(n, 4.0, steps, k))
+            runs = [per_person_seconds(gen, crowd_request(n, 4.0, steps, k)) for _ in range(repeats)]
+            cost = [min(each) for each in zip(*runs, strict=True)]
             early = sum(cost[1:5]) / len(cost[1:5])
             late = sum(cost[-4:]) / 4
             peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -149,6 +152,7 @@ def main(argv=None) -> int:
     p.add_argument("--seconds", type=float, default=10.0)
     p.add_argument("--steps", type=int, default=50)
     p.add_argument("--people", type=int, nargs="+", default=[1, 2, 4])
+    p.add_argument("--repeats", type=int, default=2, help="with --crowd: runs per crowd (fastest counts)")
     p.add_argument("--threads", type=int, default=0)
     p.add_argument("--precision", choices=PRECISIONS, default="auto", help="the denoiser's float type")
     args = p.parse_args(argv)
@@ -165,7 +169,8 @@ def main(argv=None) -> int:
     for precision in {args.precision, "float32"}:
         run_scene(gen, 1, 1.0, 2, precision)  # warm up: text encoder, allocator, the model's copy
     if args.crowd:
-        crowd_bench(gen, [8, 16, 32] if args.people == [1, 2, 4] else args.people, args.steps, args.everyone)
+        sizes = [8, 16, 32] if args.people == [1, 2, 4] else args.people
+        crowd_bench(gen, sizes, args.steps, args.everyone, max(1, args.repeats))
         return 0
     frames = int(args.seconds * layout.FPS)
     print(
