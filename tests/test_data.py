@@ -272,3 +272,38 @@ def test_a_header_slower_than_the_data_is_fixed_from_the_command_line(tmp_path, 
     fixed = json.loads((tmp_path / "fixed" / "manifest.json").read_text())
     assert fixed["clips"][0]["frames"] == pytest.approx(119, abs=1)  # 4 s at 30 fps
     assert main([*args[:-1], "2"]) == 2 and "--frame-time is seconds a frame" in capsys.readouterr().err
+
+
+def test_a_walk_over_pair_ends_in_front_of_the_other_person():
+    """The walker of a walk-over pair is placed per crop: whatever it walks, it ends about a metre
+    in front of person a (who faces +z in its canonical frame) and walks toward that point."""
+    from core.data.cache import WALK_OVER, SyntheticPair
+
+    pair = SyntheticPair(a="a", b="b", split="train", arrangement=WALK_OVER, offset=[0.1, 1.0], heading=0.6)
+    root = np.stack([0.2 * np.sin(np.linspace(0, 3, 90)), np.full(90, 0.9), np.linspace(0, 3.0, 90)], -1)
+    positions = np.repeat(root[:, None], 22, axis=1)
+    positions[:, 1:, 1] -= 0.5
+    feats = motion.features_from_positions(positions)
+    placed = motion.positions_from_features(pair.place(feats))
+    np.testing.assert_allclose(placed[-1, 0, [0, 2]], [0.1, 1.0], atol=1e-6)
+    start, end = placed[0, 0, [0, 2]], placed[-1, 0, [0, 2]]
+    assert np.linalg.norm(start - end) > 2.5 and start[1] > end[1]  # comes from in front of a
+    bearing = np.arctan2(*(start - end))
+    assert abs(bearing - 0.6) < 0.1
+
+
+def test_walk_over_pairs_leave_the_other_synthetic_pairs_as_they_were(monkeypatch):
+    entries = [
+        ClipEntry(id=f"c{i}", source="bandai-namco", file="f", start=0, frames=100, texts=[f"a person {v}"],
+                  licence="l", content=c, split="train")
+        for i, (c, v) in enumerate([("walk", "walks"), ("bow", "bows"), ("wave-left-hand", "waves")] * 4)
+    ]  # fmt: skip
+    with_them = build._synthetic_pairs(entries, 30, seed=3)
+    plain = [p for p in with_them if p.arrangement != "walk_over"]
+    walk_over = [p for p in with_them if p.arrangement == "walk_over"]
+    assert len(plain) == 30 and walk_over
+    assert all(p.texts_b and "walks over" in p.texts_b[0] for p in walk_over)
+    assert all(e.content == "walk" for p in walk_over for e in entries if e.id == p.b)
+    monkeypatch.setattr(build, "_walk_over_pairs", lambda *args: [])
+    without = build._synthetic_pairs(entries, 30, seed=3)
+    assert [p.to_json() for p in plain] == [p.to_json() for p in without]

@@ -18,7 +18,7 @@ from safetensors.numpy import load_file, save_file
 
 from .. import given, joint_maps, layout, motion
 from . import captions, interhuman
-from .cache import ClipEntry, Manifest, SyntheticPair
+from .cache import WALK_OVER, ClipEntry, Manifest, SyntheticPair
 from .sources import RawClip
 
 CACHE_VERSION = 1
@@ -170,6 +170,37 @@ def _synthetic_pairs(clips: list[ClipEntry], count: int, seed: int) -> list[Synt
                     interaction_texts=captions.synthetic_interaction_captions(
                         a.texts[0], b.texts[0], arrangement
                     ),
+                    synthetic=True,
+                )
+            )
+    return pairs + _walk_over_pairs(by_split, count // 10, seed + 1)
+
+
+def _walk_over_pairs(by_split: dict[str, list[ClipEntry]], count: int, seed: int) -> list[SyntheticPair]:
+    """Pairs in which a walker ends in front of someone who stays put, placed per crop by
+    core.data.sampling (the data has no real approaching pair). Their own generator, so the
+    other synthetic pairs are the same with or without them."""
+    rng = np.random.default_rng(seed)
+    total = max(1, sum(len(p) for p in by_split.values()))
+    pairs = []
+    for split, pool in sorted(by_split.items()):
+        walkers = [c for c in pool if c.content == "walk"]
+        stayers = [c for c in pool if c.content not in LOCOMOTION]
+        if not walkers or not stayers:
+            continue
+        for _ in range(max(1, int(count * len(pool) / total))):
+            a = stayers[int(rng.integers(len(stayers)))]
+            b = walkers[int(rng.integers(len(walkers)))]
+            pairs.append(
+                SyntheticPair(
+                    a=a.id,
+                    b=b.id,
+                    split=split,
+                    arrangement=WALK_OVER,
+                    offset=[float(rng.uniform(-0.25, 0.25)), float(rng.uniform(0.8, 1.2))],
+                    heading=float(rng.uniform(-np.pi / 3, np.pi / 3)),
+                    interaction_texts=captions.walk_over_captions(a.texts[0]),
+                    texts_b=list(captions.WALK_OVER_TEXTS),
                     synthetic=True,
                 )
             )

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 from safetensors.numpy import load_file
 
-from .. import motion
+from .. import layout, motion
 from ..rotations import y_rotation
 
 
@@ -66,6 +66,9 @@ class ClipEntry:
         return _written(self)
 
 
+WALK_OVER = "walk_over"  # the arrangement of a pair whose person b walks up to person a
+
+
 @dataclass(kw_only=True)
 class SyntheticPair:
     """Two single-person clips ``a`` and ``b`` (ids) trained as a pair: ``b`` turned by ``heading``
@@ -78,6 +81,9 @@ class SyntheticPair:
     offset: list[float]
     heading: float
     interaction_texts: list[str] = field(default_factory=list)
+    # Person b's own captions where the arrangement changes what b does ("walks over to them"),
+    # else None: b's clip's captions.
+    texts_b: list[str] | None = None
     synthetic: bool | None = None
 
     @property
@@ -85,9 +91,17 @@ class SyntheticPair:
         return f"{self.a}+{self.b}"
 
     def place(self, features: np.ndarray) -> np.ndarray:
-        """Person ``b``'s features [T, 262], in its own canonical frame, placed beside ``a``."""
+        """Person ``b``'s features [T, 262], in its own canonical frame, placed beside ``a``. A
+        walk-over pair's ``offset`` is where b's walk ends (in front of a) and ``heading`` the
+        bearing from there to where it starts, so its placement depends on the crop."""
         offset = np.array([self.offset[0], 0.0, self.offset[1]])
-        return motion.rigid(features, y_rotation(self.heading), offset)
+        if self.arrangement != WALK_OVER:
+            return motion.rigid(features, y_rotation(self.heading), offset)
+        end = features[-1, layout.POSITIONS][[0, 2]]  # the pelvis's last ground point
+        length = float(np.hypot(*end))
+        start = offset + length * np.array([np.sin(self.heading), 0.0, np.cos(self.heading)])
+        turn = np.arctan2(-np.sin(self.heading), -np.cos(self.heading)) - np.arctan2(end[0], end[1])
+        return motion.rigid(features, y_rotation(turn), start)
 
     @classmethod
     def from_json(cls, d: dict) -> SyntheticPair:

@@ -559,6 +559,29 @@ ARRANGEMENTS: dict[str, tuple[tuple[str, ...], str]] = {
     "apart": (("two people are some distance apart", "two people are apart from each other"), "apart"),
 }
 
+# A walker placed so that its walk ends in front of the other person (core.data.sampling).
+WALK_OVER_TEXTS = (
+    "a person walks over to them",
+    "someone walks up to the other person",
+    "a person walks toward the other person",
+    "a person approaches them",
+)
+
+
+def walk_over_captions(caption_a: str) -> list[str]:
+    """Interaction texts of a walk-over pair: person b walks up to person a, who does ``caption_a``."""
+    a = strip_subject(caption_a)
+    if a is None:
+        return ["one person walks over to the other", "one person walks up to the other"]
+    return _dedupe(
+        [
+            f"one person walks over to the other, who {a}",
+            f"someone walks up to a person who {a}",
+            f"one person {a} as the other walks over to them",
+        ]
+    )
+
+
 _SUBJECT_RE = re.compile(
     r"^(?:someone|somebody|"
     r"(?:(?:a|an|the)\s+)(?:[\w-]+\s+){0,2}?"

@@ -98,7 +98,9 @@ class PairMotionDataset:
     def all_texts(self) -> list[str]:
         """Every caption and interaction text a sample can carry (mirrored ones included), each once."""
         real = (t for c in self.real for t in (*c.texts, *c.partner_texts, *(c.interaction_texts or [])))
-        synthetic = (t for p, a, b in self.synthetic for t in (*p.interaction_texts, *a.texts, *b.texts))
+        synthetic = (
+            t for p, a, b in self.synthetic for t in (*p.interaction_texts, *a.texts, *(p.texts_b or b.texts))
+        )
         return _with_mirrored([*real, *synthetic])
 
     def _real(self) -> tuple[np.ndarray, np.ndarray, str, str, str]:
@@ -111,7 +113,7 @@ class PairMotionDataset:
         rng = self.rng
         p, ca, cb = self.synthetic[int(rng.integers(len(self.synthetic)))]
         a, b = synthetic_pair(self.cache, p, ca, cb, min(ca.frames, cb.frames, self.max_frames), rng)
-        return a, b, pick(rng, ca.texts), pick(rng, cb.texts), pick(rng, p.interaction_texts)
+        return a, b, pick(rng, ca.texts), pick(rng, p.texts_b or cb.texts), pick(rng, p.interaction_texts)
 
     def __getitem__(self, i: int) -> dict:
         a, b, text_a, text_b, inter = (
