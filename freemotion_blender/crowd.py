@@ -27,7 +27,8 @@ def _forward(heading: float) -> tuple[float, float]:
     return (math.sin(heading), -math.cos(heading))
 
 
-def _world_triangles(obj, depsgraph) -> np.ndarray:
+def world_triangles(obj, depsgraph) -> np.ndarray:
+    """A mesh object's evaluated triangles [M, 3, 3] in world space (z up)."""
     evaluated = obj.evaluated_get(depsgraph)
     mesh = evaluated.to_mesh()
     try:
@@ -58,7 +59,7 @@ def layout_points(crowd, centre, depsgraph=None) -> tuple[np.ndarray, np.ndarray
         seed=crowd.seed,
     )
     if crowd.surface is not None:
-        points = core_crowd.surface_points(_world_triangles(crowd.surface, depsgraph), lay)
+        points = core_crowd.surface_points(world_triangles(crowd.surface, depsgraph), lay)
     else:
         flat = core_crowd.positions(lay) + centre[:2]
         points = np.concatenate([flat, np.full((len(flat), 1), centre[2])], -1)
@@ -105,6 +106,7 @@ def add_crowd(context, crowd) -> list:
         item.seconds = crowd.seconds
         item.seed = crowd.seed + k
         item.placement = empty
+        item.ground = crowd.surface  # walking on it, not only starting on it
         added.append(item)
     if crowd.interaction.strip():
         settings.interaction = crowd.interaction.strip()

@@ -46,6 +46,10 @@ def _is_empty(_self, obj) -> bool:
     return obj.type == "EMPTY"
 
 
+def _is_mesh(_self, obj) -> bool:
+    return obj.type == "MESH"
+
+
 class FREEMOTION_PG_bone_pair(bpy.types.PropertyGroup):
     """One row of a character's bone map: a joint of FreeMotion's body and the rig's bone for it."""
 
@@ -174,6 +178,15 @@ class FREEMOTION_PG_character(bpy.types.PropertyGroup):
         type=bpy.types.Object,
         poll=_is_placement,
     )
+    ground: PointerProperty(
+        name="Ground",
+        description=(
+            "Optional mesh the character walks on: on every frame it stands on the surface under its "
+            "hips (steps, a stage, a hill); empty: the rig's own height"
+        ),
+        type=bpy.types.Object,
+        poll=_is_mesh,
+    )
     actions: CollectionProperty(
         type=FREEMOTION_PG_action,
         name="Then",
@@ -298,10 +311,6 @@ class FREEMOTION_PG_sampler(bpy.types.PropertyGroup):
     """Diffusion sampler settings (the defaults come from the add-on preferences)."""
 
     __annotations__ = sampler_properties()
-
-
-def _is_mesh(_self, obj) -> bool:
-    return obj.type == "MESH"
 
 
 def _items(names: tuple[str, ...], descriptions: dict[str, str]) -> list[tuple[str, str, str]]:

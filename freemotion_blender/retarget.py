@@ -121,12 +121,19 @@ def read_rest(armature) -> RestPose:
 
 
 def solve(
-    armature, motion, bone_map: bone_maps.BoneMap, *, plant_feet: bool = True, scale: float | None = None
+    armature,
+    motion,
+    bone_map: bone_maps.BoneMap,
+    *,
+    plant_feet: bool = True,
+    scale: float | None = None,
+    lift: np.ndarray | None = None,
 ) -> Channels:
     """Pose tracks that make ``armature`` (a bpy armature object) perform ``motion``
-    (core.scene.PersonMotion) through ``bone_map``. ``scale`` overrides the leg-length ratio."""
+    (core.scene.PersonMotion) through ``bone_map``. ``scale`` overrides the leg-length ratio;
+    ``lift`` [F] raises the body above the rig's floor on each frame (the ground it walks on)."""
     bone_maps.validate(bone_map, armature)
-    return solve_rest(read_rest(armature), motion, bone_map, plant_feet=plant_feet, scale=scale)
+    return solve_rest(read_rest(armature), motion, bone_map, plant_feet=plant_feet, scale=scale, lift=lift)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -274,6 +281,7 @@ def solve_rest(
     *,
     plant_feet: bool = True,
     scale: float | None = None,
+    lift: np.ndarray | None = None,
 ) -> Channels:
     """:func:`solve` on arrays already read by :func:`read_rest`."""
     positions = np.asarray(motion.positions, dtype=np.float64)
@@ -388,6 +396,8 @@ def solve_rest(
     mid_rest = 0.5 * (head(lhip) + head(rhip))
     root_world = mid_target + D[pelvis] @ (heads_w[root] - mid_rest)
     root_world[:, 2] += _floor_lift(rest, heads_w, tails_w, mapped, D, generated_b, motion)
+    if lift is not None:
+        root_world[:, 2] += np.asarray(lift, dtype=np.float64)[:F]
     world_inv = np.linalg.inv(rest.world)
     root_arm = root_world @ world_inv[:3, :3].T + world_inv[:3, 3]
     location = (root_arm - rest.heads[root]) @ rest.matrices[root]  # B^T (x - head) per row

@@ -42,6 +42,7 @@ class CharacterPlan:
     target: str | None  # armature object name; None: create a rig
     bone_map: object | None = None
     index: int | None = None  # its place in the scene's character list, where it has one
+    ground: str | None = None  # a mesh object it walks on (terrain), by name
 
 
 @dataclass
@@ -181,6 +182,9 @@ def build_plan(scene, only: int | None = None) -> Plan:
         elif k == 1 and item.target is not None and path is None:
             # The first character's rig stays where the user put it: the scene starts there.
             placement = placement_from_object(item.target)
+        ground = getattr(item, "ground", None)
+        if ground is not None and ground.type != "MESH":
+            raise InvalidInput(f"{label}: ground '{ground.name}' is not a mesh; pick a mesh or clear it.")
         people.append(
             core_scene.PersonSpec(
                 text=item.prompt.strip(),
@@ -193,7 +197,13 @@ def build_plan(scene, only: int | None = None) -> Plan:
         )
         characters.append(
             CharacterPlan(
-                label, item.name.strip() or f"Character {k}", item.start_frame, target_name, bone_map, k - 1
+                label,
+                item.name.strip() or f"Character {k}",
+                item.start_frame,
+                target_name,
+                bone_map,
+                k - 1,
+                ground.name if ground is not None else None,
             )
         )
     sampler = settings.sampler
@@ -362,7 +372,7 @@ def apply(context, plan: Plan, motions) -> str:
     if getattr(scene.freemotion, "in_place", False):
         motions = [in_place(m) for m in motions]
     # First what can fail without touching the file: the targets (still there?) and their solves.
-    targets, channels = [], []
+    targets, channels, lifts = [], [], []
     for character, motion in zip(plan.characters, motions, strict=True):
         armature = None
         if character.target is not None:
@@ -372,9 +382,14 @@ def apply(context, plan: Plan, motions) -> str:
                     f"{character.label}: the armature '{character.target}' was removed or renamed during "
                     "generation; nothing was changed."
                 )
+        lift = None
+        if character.ground is not None:
+            floor = float(armature.matrix_world.translation.z) if armature is not None else 0.0
+            lift = ground_lift(context, character, motion, floor)
         targets.append(armature)
+        lifts.append(lift)
         channels.append(
-            retarget.solve(armature, motion, character.bone_map, plant_feet=plant)
+            retarget.solve(armature, motion, character.bone_map, plant_feet=plant, lift=lift)
             if armature is not None
             else None
         )
@@ -389,7 +404,7 @@ def apply(context, plan: Plan, motions) -> str:
                 color = character.index if character.index is not None else k
                 written.objects.append(rig.add_body(armature, color))
                 channels[k] = retarget.solve(
-                    armature, motion, bone_maps.detect_bone_map(armature), plant_feet=plant
+                    armature, motion, bone_maps.detect_bone_map(armature), plant_feet=plant, lift=lifts[k]
                 )
             animation = armature.animation_data
             previous = animation.action if animation is not None else None
@@ -435,6 +450,36 @@ def apply(context, plan: Plan, motions) -> str:
 
 
 IN_PLACE_SMOOTHING = 15.0  # frames (σ): the travel taken out; the faster sway of the hips stays
+
+
+def ground_lift(context, character: CharacterPlan, motion, floor: float) -> np.ndarray | None:
+    """How high [F] above the rig's floor (its height ``floor``) ``motion`` walks on its
+    character's ground mesh: the topmost surface under the pelvis on every frame, smoothed
+    (core.terrain); 0 where the mesh is not under it."""
+    import bpy
+    from mathutils import Vector
+    from mathutils.bvhtree import BVHTree
+
+    from .crowd import world_triangles
+
+    mesh = bpy.data.objects.get(character.ground)
+    if mesh is None or mesh.type != "MESH":
+        raise InvalidInput(
+            f"{character.label}: the ground mesh '{character.ground}' was removed or renamed during "
+            "generation; nothing was changed."
+        )
+    triangles = world_triangles(mesh, context.evaluated_depsgraph_get())
+    if len(triangles) == 0:
+        return None
+    tree = BVHTree.FromPolygons(
+        triangles.reshape(-1, 3).tolist(), np.arange(3 * len(triangles)).reshape(-1, 3).tolist()
+    )
+    top = float(triangles[..., 2].max()) + 1.0
+    heights = np.zeros(len(motion.root_translation))
+    for f, (x, _, z) in enumerate(motion.root_translation):  # model (x, z) -> Blender (x, -z)
+        hit = tree.ray_cast(Vector((float(x), -float(z), top)), Vector((0.0, 0.0, -1.0)))[0]
+        heights[f] = max(hit.z - floor, 0.0) if hit is not None else 0.0
+    return load("terrain").ground_lift(heights)
 
 
 def in_place(motion):

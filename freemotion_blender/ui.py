@@ -142,6 +142,7 @@ class FREEMOTION_OT_character_duplicate(bpy.types.Operator):
                 "path",
                 "waypoints",
                 "placement",
+                "ground",
                 "seed",
             )
         }
@@ -350,6 +351,7 @@ class FREEMOTION_PT_main(bpy.types.Panel):
             box.prop(item, "path")
             box.prop(item, "waypoints")
             box.prop(item, "placement")
+            box.prop(item, "ground")
             box.prop(item, "seed")
 
         layout.prop(settings, "interaction", text="Interaction")

@@ -56,6 +56,7 @@ with bpy.context.temp_override(active_object=plane, selected_editable_objects=[p
 fm.characters.clear()
 assert bpy.ops.freemotion.crowd_add() == {"FINISHED"}
 RESULT["surface"] = [list(c.placement.location) for c in fm.characters]
+RESULT["ground"] = sorted({c.ground.name for c in fm.characters})
 """
 
 
@@ -80,6 +81,7 @@ def test_add_crowd_places_characters_apart_in_their_area_facing_as_asked(extensi
     assert np.allclose(s[on_block, 2], 2.0, atol=1e-5) and np.allclose(s[~on_block, 2], 0.0, atol=1e-5)
     inside = (np.abs(s[:, :2]) < 1.0 - 1e-6).all(axis=1) & (s[:, 2] < 2.0 - 1e-6)
     assert not inside.any()  # nobody stands inside the block
+    assert r["ground"] == ["Plane"]  # and they walk on the mesh, not only start on it
 
 
 @pytest.mark.slow
