@@ -525,6 +525,9 @@ class GeneratorCache:
         with self._lock:
             self._generators.clear()
 
+    def __len__(self) -> int:
+        return len(self._generators)
+
 
 GENERATORS = GeneratorCache()
 

@@ -36,9 +36,12 @@ def register() -> None:
 def unregister() -> None:
     import bpy
 
-    from . import operators, preferences, properties
+    from . import _core, operators, preferences, properties
 
     operators.unregister_jobs()
+    generate = _core.loaded("generate")
+    if generate is not None:  # the models' memory goes with the add-on (no import of torch here)
+        generate.GENERATORS.clear()
     preferences.unregister_installer()
     properties.unregister_properties()
     for cls in reversed(_classes()):

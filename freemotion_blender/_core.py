@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import sys
 from types import ModuleType
 
 EMBEDDED = importlib.util.find_spec(f"{__package__}.core") is not None
@@ -21,6 +22,11 @@ if not EMBEDDED and importlib.util.find_spec("core") is None:
         "FreeMotion's core package was not found: install the add-on from the zip that build.py "
         "makes, or run from the root of a source checkout."
     )
+
+
+def loaded(name: str) -> ModuleType | None:
+    """The core submodule ``name`` if something imported it already; never imports it."""
+    return sys.modules.get(f"{__package__}.core.{name}" if EMBEDDED else f"core.{name}")
 
 
 def load(name: str) -> ModuleType:

@@ -1,5 +1,5 @@
 """A character with a ground mesh walks on it: standing on a 2 m block it is keyed 2 m up, beside
-the block on the floor, and a crowd laid out on a mesh walks on that mesh."""
+the block on the floor. Disabling the add-on lets the loaded model go."""
 
 from __future__ import annotations
 
@@ -49,6 +49,10 @@ for item in fm.characters:
     item.ground = None
 assert bpy.ops.freemotion.generate() == {"FINISHED"}  # the same takes (same seeds) on the floor
 RESULT["without"] = lowest_points()
+generate = sys.modules[EXTENSION_MODULE + ".core.generate"]
+RESULT["models"] = len(generate.GENERATORS)
+addon_utils.disable(EXTENSION_MODULE, default_set=True)
+RESULT["models_after_disable"] = len(generate.GENERATORS)
 """
 
 
@@ -58,3 +62,4 @@ def test_a_character_stands_on_the_ground_mesh_under_it(extension_zip, tmp_path,
     assert r["rig_z"] == [0.0, 0.0]  # the rigs stay at the floor: the keys carry the height
     np.testing.assert_allclose(lift[0], 2.0, atol=0.02)  # on the block's top, 2 m up
     np.testing.assert_allclose(lift[1], 0.0, atol=0.02)  # beside it, on the floor
+    assert r["models"] == 1 and r["models_after_disable"] == 0  # disabling frees the loaded model
