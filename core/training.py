@@ -141,8 +141,9 @@ class Trainer:
         if a.stage == 2:
             if not a.init:
                 raise SystemExit("stage 2 needs --init <stage-1 checkpoint>")
-            model = load_checkpoint(a.init).model
-            model.init_interaction_from_generation()
+            model = load_checkpoint(a.init).model.without_control_branch()
+            if not a.keep_interaction:  # a fresh ControlNet copy of the trained generation module
+                model.init_interaction_from_generation()
         elif a.stage == 3:
             if not a.init:
                 raise SystemExit("stage 3 needs --init <stage-2 checkpoint>")
@@ -311,6 +312,11 @@ def parse_args(argv=None):
         type=Path,
         help="stage 2: the stage-1 checkpoint to start from; stage 3: the stage-2 one; "
         "stage 1: a checkpoint whose generation module trains on",
+    )
+    p.add_argument(
+        "--keep-interaction",
+        action="store_true",
+        help="stage 2: continue the interaction module of a stage-2 --init instead of copying it afresh",
     )
     p.add_argument("--size", choices=("small", "paper"), default="small")
     p.add_argument("--latent-dim", type=int)

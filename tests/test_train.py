@@ -208,3 +208,18 @@ def test_a_packed_cache_trains_with_caption_vectors_and_loader_workers(cache, tm
     train.main(["--stage", "1", "--cache", str(unpacked), "--out", str(run), "--steps", "3", *TINY, *FAST,
                 "--texts", str(packed / "texts.safetensors"), "--loader-workers", "1"])  # fmt: skip
     assert load_checkpoint(run / "last.safetensors").metadata["steps"] == 3
+
+
+def test_stage_two_can_continue_an_interaction_module(cache, tmp_path):
+    """``--keep-interaction``: a stage-2 checkpoint's interaction module trains on from where it
+    was, instead of being copied afresh from the generation module."""
+    s1 = _stage_one(cache, tmp_path / "s1")
+    s2 = tmp_path / "s2"
+    base = ["--stage", "2", "--cache", str(cache), "--threads", "1", *FAST]
+    train.main([*base, "--out", str(s2), "--init", str(s1), "--steps", "3"])
+    trained = load_checkpoint(s2 / "last.safetensors").model.interaction.state_dict()
+    for keep, same in ((True, True), (False, False)):
+        args = training.parse_args([*base, "--out", str(tmp_path / f"k{keep}"), "--steps", "1",
+                                    "--init", str(s2 / "last.safetensors")] + (["--keep-interaction"] * keep))  # fmt: skip
+        start = training.Trainer(args).model.interaction.state_dict()
+        assert all(torch.equal(v, trained[k]) for k, v in start.items()) == same
