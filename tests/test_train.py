@@ -219,7 +219,7 @@ def test_stage_two_can_continue_an_interaction_module(cache, tmp_path):
     train.main([*base, "--out", str(s2), "--init", str(s1), "--steps", "3"])
     trained = load_checkpoint(s2 / "last.safetensors").model.interaction.state_dict()
     for keep, same in ((True, True), (False, False)):
-        args = training.parse_args([*base, "--out", str(tmp_path / f"k{keep}"), "--steps", "1",
-                                    "--init", str(s2 / "last.safetensors")] + (["--keep-interaction"] * keep))  # fmt: skip
+        flags = ["--out", str(tmp_path / f"k{keep}"), "--steps", "1", "--init", str(s2 / "last.safetensors")]
+        args = training.parse_args([*base, *flags] + ["--keep-interaction"] * keep)
         start = training.Trainer(args).model.interaction.state_dict()
         assert all(torch.equal(v, trained[k]) for k, v in start.items()) == same
