@@ -16,7 +16,8 @@ AIRBORNE_FRAMES = 21  # 0.7 s at 30 fps: longer than the flight of a high jump
 SMOOTHING = 5.0  # frames (σ) over which the floor correction is spread
 
 
-def _smoothed(x: np.ndarray, sigma: float) -> np.ndarray:
+def smoothed(x: np.ndarray, sigma: float) -> np.ndarray:
+    """``x`` [F] blurred over frames by a Gaussian of ``sigma`` frames (the ends held)."""
     r = int(3 * sigma)
     kernel = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
     return np.convolve(np.pad(x, r, mode="edge"), kernel / kernel.sum(), mode="valid")
@@ -30,7 +31,7 @@ def floor_offsets(positions: np.ndarray) -> np.ndarray:
     half = min(AIRBORNE_FRAMES // 2, len(lowest) - 1)
     padded = np.pad(lowest, half, mode="edge")
     support = sliding_window_view(padded, 2 * half + 1).min(axis=1)
-    return _smoothed(support, SMOOTHING)
+    return smoothed(support, SMOOTHING)
 
 
 def grounded(positions: np.ndarray) -> np.ndarray:

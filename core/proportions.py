@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import layout, motion
+from .floor import smoothed
 from .planting import LEGS, two_bone_ik
 from .rotations import matrix_to_6d, normalize
 from .skeleton import REST_OFFSETS
@@ -38,9 +39,7 @@ def _drop(Q: np.ndarray, P: np.ndarray) -> np.ndarray:
         low.append(P[:, ankle, 1])
     support = np.argmin(low, axis=0)
     drop = np.maximum(np.take_along_axis(np.array(need), support[None], 0)[0], 0.0)
-    kernel = np.exp(-0.5 * (np.arange(-6, 7) / DROP_SMOOTHING) ** 2)
-    padded = np.pad(drop, 6, mode="edge")
-    return np.convolve(padded, kernel / kernel.sum(), mode="valid")
+    return smoothed(drop, DROP_SMOOTHING)
 
 
 def onto_skeleton(features: np.ndarray, start: int = 0) -> np.ndarray:

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .floor import smoothed
+
 SMOOTHING = 3.0  # frames (σ) over which a change of ground height is taken
 
 
@@ -18,8 +20,4 @@ def ground_lift(heights: np.ndarray, sigma: float = SMOOTHING) -> np.ndarray:
     h = np.asarray(heights, dtype=np.float64)
     if h.ndim != 1 or not np.isfinite(h).all():
         raise ValueError(f"ground heights must be one finite number a frame, got shape {h.shape}")
-    if len(h) < 2 or sigma <= 0:
-        return h.copy()
-    r = int(3 * sigma)
-    kernel = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
-    return np.convolve(np.pad(h, r, mode="edge"), kernel / kernel.sum(), mode="valid")
+    return smoothed(h, sigma) if len(h) > 1 and sigma > 0 else h.copy()
