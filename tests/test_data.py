@@ -307,3 +307,26 @@ def test_walk_over_pairs_leave_the_other_synthetic_pairs_as_they_were(monkeypatc
     monkeypatch.setattr(build, "_walk_over_pairs", lambda *args: [])
     without = build._synthetic_pairs(entries, 30, seed=3)
     assert [p.to_json() for p in plain] == [p.to_json() for p in without]
+
+
+def test_walk_over_samples_sometimes_carry_only_the_walkers_own_caption(user_cache):
+    """Users often type no interaction prompt: a quarter of the walk-over samples train without
+    one, the walker's own caption ("walks over to them") saying what happens."""
+    from core.data.cache import WALK_OVER, SyntheticPair
+
+    out, _, _ = user_cache
+    cache = Cache.load(out)
+    walks = [c for c in cache.manifest.clips if not c.is_pair][:2]
+    for c in walks:
+        c.split = "train"
+    cache.manifest.synthetic_pairs = [
+        SyntheticPair(a=walks[0].id, b=walks[1].id, split="train", arrangement=WALK_OVER, offset=[0.0, 1.0],
+                      heading=0.3, interaction_texts=["one person walks over to the other"],
+                      texts_b=["a person walks over to them"])
+    ]  # fmt: skip
+    data = dataset.PairMotionDataset(cache, "train", max_frames=40, seed=1, real_fraction=0.0)
+    samples = [data[i] for i in range(200)]
+    walker = [s for s in samples if s["text"] == "a person walks over to them"]
+    alone = sum(s["interaction"] == "" for s in walker) / len(walker)
+    assert 0.1 < alone < 0.4
+    assert {s["interaction"] for s in samples} == {"", "one person walks over to the other"}

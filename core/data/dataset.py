@@ -61,6 +61,9 @@ class SingleMotionDataset:
         return {"motion": feats, "text": text, "interaction": ""}
 
 
+OWN_TEXTS_ONLY = 0.25  # of the samples of a pair with texts of its own: no interaction text
+
+
 class PairMotionDataset:
     """Stage 2: a target person and one condition person in a shared frame.
 
@@ -113,7 +116,10 @@ class PairMotionDataset:
         rng = self.rng
         p, ca, cb = self.synthetic[int(rng.integers(len(self.synthetic)))]
         a, b = synthetic_pair(self.cache, p, ca, cb, min(ca.frames, cb.frames, self.max_frames), rng)
-        return a, b, pick(rng, ca.texts), pick(rng, p.texts_b or cb.texts), pick(rng, p.interaction_texts)
+        inter = pick(rng, p.interaction_texts)
+        if p.texts_b and rng.random() < OWN_TEXTS_ONLY:
+            inter = ""  # b's own caption says what happens ("walks over to them"), as users type it
+        return a, b, pick(rng, ca.texts), pick(rng, p.texts_b or cb.texts), inter
 
     def __getitem__(self, i: int) -> dict:
         a, b, text_a, text_b, inter = (
