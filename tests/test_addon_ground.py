@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from addon_harness import run_bpy
 
-pytestmark = pytest.mark.bpy
+pytestmark = [pytest.mark.bpy, pytest.mark.slow]
 
 GROUND = """
 install(ZIP)
