@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .motion import facing
 from .rotations import normalize
 from .skeleton import JOINT_INDEX as J
 
@@ -118,8 +119,7 @@ def plant_positions(
     contacts = np.asarray(contacts, dtype=np.float64)[:F]
     if contacts.shape[0] < F:  # a contact track one frame short (features drop the last frame)
         contacts = np.concatenate([contacts, np.zeros((F - contacts.shape[0], contacts.shape[1]))])
-    across = P[:, J["right_hip"]] - P[:, J["left_hip"]]
-    forward = normalize(np.cross(np.array([0.0, 1.0, 0.0]), across))
+    forward = facing(P)
     for (hip, knee, ankle, toe), channel in zip(LEGS, ANKLE_CONTACT_CHANNELS, strict=True):
         ground = P[:, ankle, [0, 2]]
         reach = np.median(

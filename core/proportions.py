@@ -56,8 +56,7 @@ def onto_skeleton(features: np.ndarray, start: int = 0) -> np.ndarray:
     offsets = directions * _REST_LENGTHS[:, None]
     Q = motion.forward_kinematics(motion.inverse_kinematics(P, fitted), P[:, 0], offsets)
     Q[..., 1] -= _drop(Q, P)[:, None]
-    across = Q[:, LEGS[1][0]] - Q[:, LEGS[0][0]]
-    forward = normalize(np.cross(np.array([0.0, 1.0, 0.0]), across))
+    forward = motion.facing(Q)  # the knees' fallback bend, where a leg is straight
     for hip, knee, ankle, toe in LEGS:
         Q[:, knee], Q[:, ankle] = two_bone_ik(
             Q[:, hip], P[:, ankle], _REST_LENGTHS[knee], _REST_LENGTHS[ankle], Q[:, knee] - Q[:, hip], forward

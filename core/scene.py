@@ -97,7 +97,7 @@ class SamplerSettings:
     # no one-frame jumps where the network's tokens meet.
     reconcile: bool = True
     plant_feet: bool = True  # feet held still while their contacts are on (core.planting)
-    # Everyone re-posed on the model's skeleton, the pelvis path scaled to match (core.proportions).
+    # Everyone re-posed on the model's skeleton, the pelvis path and the ankles kept (core.proportions).
     keep_proportions: bool = True
 
 

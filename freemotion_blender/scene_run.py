@@ -182,7 +182,7 @@ def build_plan(scene, only: int | None = None) -> Plan:
         elif k == 1 and item.target is not None and path is None:
             # The first character's rig stays where the user put it: the scene starts there.
             placement = placement_from_object(item.target)
-        ground = getattr(item, "ground", None)
+        ground = item.ground
         if ground is not None and ground.type != "MESH":
             raise InvalidInput(f"{label}: ground '{ground.name}' is not a mesh; pick a mesh or clear it.")
         people.append(
