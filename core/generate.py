@@ -114,6 +114,7 @@ def validate(request: SceneRequest) -> None:
     _integer(s.steps, "Sampling steps", 1, 1000)
     _integer(s.seed, "The seed", 0, MAX_SEED)
     _number(s.guidance_scale, "The guidance scale", 0.0, 20.0)
+    _number(s.guidance_smoothing, "The guidance smoothing (frames)", 0.0, 30.0)
     _number(s.eta, "DDIM eta", 0.0, 1.0)
     _number(s.control_strength, "The path strength", 0.0, 10.0)
     _number(s.min_distance, "The distance kept between people (m)", 0.0, 10.0)
@@ -269,7 +270,7 @@ class Generator:
                 }
             return self.model_in(dtype)(x.to(dtype), t, text.to(dtype), **casts[dtype]).float()
 
-        denoise = self.guide(run, text, settings.guidance_scale, **kwargs)
+        denoise = self.guide(run, text, settings.guidance_scale, settings.guidance_smoothing, **kwargs)
         gen = torch.Generator().manual_seed(int(seed))
         noise = torch.randn(1, T, layout.FEATURE_DIM, generator=gen)
         steer = signal if settings.explicit_control else None
@@ -484,7 +485,8 @@ class Generator:
 
     @staticmethod
     def _to_world(feats: np.ndarray, text: str, R_world, t_world, plant: bool = True) -> PersonMotion:
-        positions = floor.grounded(motion.positions_from_features(feats) @ R_world.T + t_world)
+        positions = motion.positions_from_features(feats) @ R_world.T + t_world
+        positions = floor.grounded(positions, feats[:, layout.CONTACTS])
         dec = motion.decode(np.concatenate([positions.reshape(len(positions), -1), feats[:, 66:]], -1))
         # The network's joints may stretch bones by a few millimetres from frame to frame; the
         # returned joints are their projection onto one rigid skeleton, exactly what a rig keys.

@@ -81,6 +81,9 @@ class PersonSpec:
 class SamplerSettings:
     steps: int = 50
     guidance_scale: float = 3.5
+    # Frames (σ) over which what guidance adds is smoothed (core.model.sampler.guided_denoiser):
+    # the text's effect kept, its frame-to-frame noise not amplified; 0: plain guidance.
+    guidance_smoothing: float = 3.0
     seed: int = 0
     eta: float = 0.0
     explicit_control: bool = True  # gradient steps toward path targets inside every DDIM step

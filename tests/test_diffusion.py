@@ -200,3 +200,42 @@ def test_training_loss_rejects_bad_requests(model):
         model.training_loss({"motion": x, "mask": mask, "text": text}, 2, Stats())
     with pytest.raises(ValueError):
         model.training_loss({"motion": x, "mask": mask, "text": text}, 3, Stats())
+
+
+class _Split(torch.nn.Module):
+    """A denoiser whose text changes its prediction by a smooth offset plus frame-to-frame noise."""
+
+    def forward(self, x, t, text, mask=None):
+        T = x.shape[1]
+        wobble = torch.tensor([(-1.0) ** k for k in range(T)])[None, :, None]
+        conditioned = (text.abs().sum(-1) > 0).float()[:, None, None]
+        return x + conditioned * (0.5 + 0.2 * wobble)
+
+
+def test_smoothed_guidance_keeps_the_texts_smooth_effect_and_not_its_frame_noise():
+    x = torch.zeros(1, 40, 3)
+    t = torch.zeros(1, dtype=torch.long)
+    text = torch.ones(1, 8)
+    mask = torch.ones(1, 40, dtype=torch.bool)
+    plain = guided_denoiser(_Split(), text, 3.5, mask=mask)(x, t)
+    smooth = guided_denoiser(_Split(), text, 3.5, 3.0, mask=mask)(x, t)
+    wobble = torch.tensor([(-1.0) ** k for k in range(40)])[None, :, None]
+    torch.testing.assert_close(plain, 3.5 * (0.5 + 0.2 * wobble).expand(1, 40, 3))
+    # smoothed: the conditional prediction plus the guidance's smooth part, 2.5 × 0.5
+    expected = (0.5 + 0.2 * wobble) + 2.5 * 0.5
+    assert (smooth - expected).abs()[:, 3:-3].max() < 0.02
+    assert torch.allclose(guided_denoiser(_Split(), text, 1.0, 3.0, mask=mask)(x, t), _Split()(x, t, text))
+
+
+def test_smoothed_guidance_ignores_frames_outside_the_mask():
+    x = torch.zeros(1, 20, 2)
+    x[:, 10:] = 100.0  # padding: a model's prediction there is anything
+    t = torch.zeros(1, dtype=torch.long)
+    mask = torch.zeros(1, 20, dtype=torch.bool)
+    mask[:, :10] = True
+
+    def model(x, t, text, mask=None):
+        return x * (text.abs().sum(-1) > 0).float()[:, None, None]
+
+    out = guided_denoiser(model, torch.ones(1, 4), 2.0, 3.0, mask=mask)(x, t)
+    torch.testing.assert_close(out[:, :10], torch.zeros(1, 10, 2))

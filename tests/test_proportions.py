@@ -72,3 +72,33 @@ def test_a_jump_keeps_its_flight():
     p[50:65, :, 1] += (0.3 * (1 - (t / (7.5 / 30.0)) ** 2))[:, None]
     out = floor.grounded(p)
     assert out[57, 0, 1] - np.median(out[:40, 0, 1]) > 0.25
+
+
+def _contacts(frames: int, down: np.ndarray) -> np.ndarray:
+    c = np.zeros((frames, 4))
+    c[down, 0] = 1.0  # the left ankle down
+    return c
+
+
+def test_a_body_hovering_while_its_contacts_say_a_foot_is_down_stands_on_the_floor():
+    """The model's dancers: 6 cm up on most frames, touching down once every half second, so
+    the window's lowest height alone leaves them hovering; the contacts bring them down."""
+    m = walk(150, speed=0.0)
+    p = m.positions - [0, m.positions[..., 1].min(), 0]
+    lift = np.where(np.arange(150) % 15 == 0, 0.0, 0.06)
+    p[..., 1] += lift[:, None]
+    assert integrity.floor_gap(floor.grounded(p)) > 0.04  # the contacts are needed
+    out = floor.grounded(p, _contacts(150, np.arange(150)))
+    assert integrity.floor_gap(out) <= floor.FOOT_LIFT + 0.005  # (the smoothing spreads touch-downs)
+    assert out[..., 1].min() > -0.01  # and no one sinks through it
+
+
+def test_contacts_leave_a_jump_between_them_in_the_air():
+    m = walk(120, speed=0.0)
+    p = m.positions - [0, m.positions[..., 1].min(), 0]
+    t = np.arange(15) / 30.0 - 7 / 30.0
+    p[50:65, :, 1] += (0.3 * (1 - (t / (7.5 / 30.0)) ** 2))[:, None]
+    down = np.r_[0:50, 65:120]  # on the floor before take-off and after landing
+    out = floor.grounded(p, _contacts(120, down))
+    assert out[57, 0, 1] - np.median(out[:40, 0, 1]) > 0.25
+    np.testing.assert_allclose(out[:40], p[:40], atol=0.01)  # a body on the floor is left there

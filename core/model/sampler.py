@@ -12,6 +12,7 @@ import math
 from collections.abc import Callable
 
 import torch
+import torch.nn.functional as F
 
 from .diffusion import Schedule
 
@@ -66,30 +67,60 @@ def _doubled(v):
     return None if v is None else torch.cat([v, v])
 
 
-def guided_denoiser(model, text: torch.Tensor, scale: float = 3.5, **conditioning) -> Denoise:
+def smoothed_over_time(x: torch.Tensor, sigma: float, mask: torch.Tensor | None = None) -> torch.Tensor:
+    """``x`` [B, T, C] blurred along T by a Gaussian of ``sigma`` frames (0: unchanged). Frames
+    outside ``mask`` [B, T] and beyond the clip's ends take no part: each frame averages its valid
+    neighbours only."""
+    if sigma <= 0 or x.shape[1] < 2:
+        return x
+    r = min(int(3 * sigma), x.shape[1] - 1)
+    kernel = torch.exp(-0.5 * (torch.arange(-r, r + 1, dtype=x.dtype, device=x.device) / sigma) ** 2)
+    B, T, C = x.shape
+    m = torch.ones(B, T, 1, dtype=x.dtype, device=x.device) if mask is None else mask[..., None].to(x)
+    both = torch.cat([x * m, m], dim=-1).transpose(1, 2).reshape(B * (C + 1), 1, T)
+    both = F.conv1d(both, kernel.view(1, 1, -1), padding=r)
+    both = both.reshape(B, C + 1, T).transpose(1, 2)
+    return both[..., :C] / both[..., C:].clamp_min(1e-6)
+
+
+def _guided(cond, uncond, scale: float, smoothing: float, mask) -> torch.Tensor:
+    # cond + (s−1)·(cond − uncond): the extrapolation beyond the conditional prediction is what
+    # guidance adds, and its frame-to-frame part is noise the scale amplifies (jitter, dancers
+    # hovering); only its smooth part is kept, so the text's effect stays and the jitter does not.
+    return cond + (scale - 1) * smoothed_over_time(cond - uncond, smoothing, mask)
+
+
+def guided_denoiser(
+    model, text: torch.Tensor, scale: float = 3.5, smoothing: float = 0.0, **conditioning
+) -> Denoise:
     """Classifier-free guidance in one batch: [conditional | unconditional] where the unconditional
     half has a zero text vector and the same ``conditioning`` (mask, cond, cond_mask …, tensors with
-    the batch first, or None). Output s·x̂0_cond + (1−s)·x̂0_uncond.
+    the batch first, or None). Output s·x̂0_cond + (1−s)·x̂0_uncond, the guidance term
+    (s−1)·(x̂0_cond − x̂0_uncond) smoothed over ``smoothing`` frames (σ; 0: plain guidance).
 
     ``model(x, t, text, **conditioning) -> x0``, e.g. a ``FreeMotion`` in eval mode.
     """
     text2 = torch.cat([text, torch.zeros_like(text)])
     conditioning2 = {k: _doubled(v) for k, v in conditioning.items()}
+    mask = conditioning.get("mask")
 
     def denoise(x, t):
         cond, uncond = model(torch.cat([x, x]), torch.cat([t, t]), text2, **conditioning2).chunk(2)
-        return uncond + scale * (cond - uncond)
+        return _guided(cond, uncond, scale, smoothing, mask)
 
     return denoise
 
 
-def guided_denoiser_unbatched(model, text: torch.Tensor, scale: float = 3.5, **conditioning) -> Denoise:
+def guided_denoiser_unbatched(
+    model, text: torch.Tensor, scale: float = 3.5, smoothing: float = 0.0, **conditioning
+) -> Denoise:
     """The same guidance as two separate model calls: the naive baseline the benchmark measures."""
     zeros = torch.zeros_like(text)
+    mask = conditioning.get("mask")
 
     def denoise(x, t):
         cond = model(x, t, text, **conditioning)
         uncond = model(x, t, zeros, **conditioning)
-        return uncond + scale * (cond - uncond)
+        return _guided(cond, uncond, scale, smoothing, mask)
 
     return denoise
