@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from . import floor, layout, motion, planting, proportions, sequence
+from . import approach, floor, layout, motion, planting, proportions, sequence
 from .conditioning import nearest_people, pelvis_ground
 from .model.checkpoint import Checkpoint, load_checkpoint
 from .model.control import (
@@ -388,6 +388,10 @@ class Generator:
                     (feats,) = motion.recanonicalize(feats)
                 elif k >= placed_alone and spec.placement is not None and signal is None:  # a path wins
                     feats = self._place(feats, spec.placement, R_world, t_world)
+                    feats = self._kept_apart(feats, generated, s.min_distance)
+                elif generated and signal is None and approach.approaches(spec.text):
+                    # "walks over to them": to the person generated just before (core.approach)
+                    feats = approach.arrive(feats, generated[-1])
                     feats = self._kept_apart(feats, generated, s.min_distance)
                 for i, action in enumerate(spec.then, 1):
                     feats = self._continue(

@@ -97,6 +97,14 @@ def test_the_first_person_starts_exactly_at_its_placement(generator):
     assert all(r["checks"].values()), r
 
 
+def test_a_walker_walks_over_to_the_person_and_arrives_whole(generator):
+    r = body_check.scene_case(generator, SamplerSettings(seed=0), "walk over")
+    assert all(r["checks"].values()), r
+    assert r["start_distance"] > 2.0  # it walked there
+    walker = r["people"][1]
+    assert walker["facing_error"] < 30 and walker["largest_pelvis_step"] < 0.1
+
+
 def test_a_crowd_of_32_keeps_apart_at_human_speeds(generator):
     from core.integrity import floor_gap, max_pelvis_speed, pelvis_distance
     from core.tools.bench import crowd_request
