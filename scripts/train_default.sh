@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # The default checkpoint's recipe, on the dataset cache (python -m core.tools.data build):
 #   stage 1 trains the generation module (two frames a token, rare actions drawn more often),
-#   then once more from its own checkpoint with a lower learning rate (a warm restart);
+#   then twice more from its own checkpoint with lower learning rates (warm restarts);
 #   stages 2 (interaction module) and 3 (control branch) both start from stage 1 with its
-#   generation module frozen, so they run side by side, one core each; export merges them into
-#   core/weights/freemotion_default. Every stage resumes from its run folder: rerun this script
-#   after an interruption. The embedded model was trained on a 2-core CPU, one core per run
-#   (--threads 1); on a GPU drop --threads and raise the steps and the batch.
+#   generation module frozen, so they run side by side, one core each; stage 2 then goes on from
+#   its own interaction module at a lower rate (--keep-interaction), and export merges it with
+#   stage 3 into core/weights/freemotion_default. Every stage resumes from its run folder: rerun
+#   this script after an interruption. The embedded model was trained on a 2-core CPU, one core
+#   per run (--threads 1); on a GPU drop --threads and raise the steps and the batch.
 #   STAGE1_INIT=core/weights/freemotion_default.safetensors continues stage 1 from the committed
 #   weights on a fresh machine instead of starting from random ones.
 set -euo pipefail
@@ -23,11 +24,19 @@ taskset -c 1 $PY -m core.tools.train --stage 1 --out runs/stage1 "${INIT1[@]}" -
 taskset -c 1 $PY -m core.tools.train --stage 1 --out runs/stage1b --init runs/stage1/last.safetensors \
     --steps ${STAGE1B_STEPS:-6000} --minutes ${STAGE1B_MINUTES:-90} --batch-size 32 --lr 1e-4 --warmup 200 \
     --balance 0.5 --save-minutes 4 --threads $T --resume >> runs/stage1b.out 2>&1
-taskset -c 0 $PY -m core.tools.train --stage 2 --out runs/stage2 --init runs/stage1b/last.safetensors \
-    --steps ${STAGE2_STEPS:-2600} --minutes ${STAGE2_MINUTES:-33} --batch-size 16 --max-frames 200 --lr 1e-4 \
+# A second warm restart, lower again.
+taskset -c 1 $PY -m core.tools.train --stage 1 --out runs/stage1c --init runs/stage1b/last.safetensors \
+    --steps ${STAGE1C_STEPS:-12000} --minutes ${STAGE1C_MINUTES:-95} --batch-size 32 --lr 7e-5 --warmup 200 \
+    --balance 0.5 --save-minutes 4 --threads $T --resume >> runs/stage1c.out 2>&1
+taskset -c 0 $PY -m core.tools.train --stage 2 --out runs/stage2 --init runs/stage1c/last.safetensors \
+    --steps ${STAGE2_STEPS:-8000} --minutes ${STAGE2_MINUTES:-90} --batch-size 16 --max-frames 200 --lr 1e-4 \
     --warmup 100 --threads $T --resume >> runs/stage2.out 2>&1 &
-taskset -c 1 $PY -m core.tools.train --stage 3 --out runs/stage3 --init runs/stage1b/last.safetensors \
+taskset -c 1 $PY -m core.tools.train --stage 3 --out runs/stage3 --init runs/stage1c/last.safetensors \
     --steps ${STAGE3_STEPS:-2300} --minutes ${STAGE3_MINUTES:-30} --batch-size 16 --lr 2e-4 --warmup 100 \
     --balance 0.5 --threads $T --resume >> runs/stage3.out 2>&1 &
 wait
-$PY -m core.tools.export runs/stage2/last.safetensors --control-from runs/stage3/last.safetensors
+# The interaction module trained on from its own checkpoint, at a lower rate.
+taskset -c 1 $PY -m core.tools.train --stage 2 --out runs/stage2b --init runs/stage2/last.safetensors \
+    --keep-interaction --steps ${STAGE2B_STEPS:-6000} --minutes ${STAGE2B_MINUTES:-90} --batch-size 16 \
+    --max-frames 200 --lr 5e-5 --warmup 50 --save-minutes 3 --threads $T --resume >> runs/stage2b.out 2>&1
+$PY -m core.tools.export runs/stage2b/last.safetensors --control-from runs/stage3/last.safetensors

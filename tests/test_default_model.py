@@ -121,20 +121,22 @@ def test_a_crowd_of_32_keeps_apart_at_human_speeds(generator):
 
 
 def test_actions_in_sequence_do_each_thing_with_smooth_seams(generator):
+    from core import gestures
     from core.scene import Action
     from core.skeleton import JOINT_INDEX
 
-    spec = PersonSpec(
-        "a person walks forward", 120, seed=0, then=[Action("a person waves with the right hand", 120)]
-    )
+    then = [Action("a person waves their right hand", 120), Action("a person bows", 120)]
+    spec = PersonSpec("a person walks forward", 120, seed=0, then=then)
     (p,) = generator.generate(SceneRequest([spec], "", SamplerSettings(steps=50)))
-    walk, wave = p.positions[:120], p.positions[120:]
+    walk, wave, bow = p.positions[:120], p.positions[120:240], p.positions[240:]
     assert np.linalg.norm(walk[-1, 0, [0, 2]] - walk[0, 0, [0, 2]]) > 1.0
     wrist, shoulder = JOINT_INDEX["right_wrist"], JOINT_INDEX["right_shoulder"]
     assert (wave[:, wrist, 1] > wave[:, shoulder, 1]).mean() >= 0.2
+    assert gestures.bows(bow)  # the head drops 12 cm or more
     steps = np.linalg.norm(np.diff(p.positions, axis=0), axis=-1).max(axis=-1)  # fastest joint per frame
-    inside = np.concatenate([steps[:118], steps[121:]])
-    assert steps[118:121].max() <= 1.5 * np.percentile(inside, 99)
+    inside = np.concatenate([steps[:118], steps[121:238], steps[241:]])
+    for seam in (118, 238):
+        assert steps[seam : seam + 3].max() <= 1.5 * np.percentile(inside, 99)
 
 
 def test_a_follower_dances_with_a_real_held_out_salsa_lead(generator, shared_data):
