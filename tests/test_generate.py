@@ -129,6 +129,8 @@ def _with(path_rows):
         ([PersonSpec("a person walks", 60)], {"seed": -1}, "seed must be between"),
         ([PersonSpec("a person walks", 60)], {"steps": 20.5}, "Sampling steps must be a whole number"),
         ([PersonSpec("a person walks", 60)], {"guidance_scale": float("nan")}, "guidance scale"),
+        ([PersonSpec("a person walks", 60)], {"guidance_smoothing": -1.0}, "guidance smoothing"),
+        ([PersonSpec("a person walks", 60)], {"guidance_smoothing": "3"}, "guidance smoothing"),
         ([PersonSpec("a person walks", 60)], {"eta": float("inf")}, "eta"),
         ([PersonSpec("a person walks", 60)], {"control_strength": -1.0}, "path strength"),
         ([PersonSpec("a person walks", 60, placement=Placement(x=float("nan")))], {}, "start x"),
