@@ -1,9 +1,12 @@
-"""``python -m core.tools.export RUN_CHECKPOINT [--control-from STAGE3]``: make the embedded default.
+"""``python -m core.tools.export RUN_CHECKPOINT [--control-from STAGE3] [--generation-from STAGE1]``.
 
 Copies a trained checkpoint into core/weights, stored in float16 (half the size; weights are cast
 back to float32 on load). Stage 2 and stage 3 both start from stage 1 and keep its generation
 module frozen, so they can be trained side by side and merged here: ``--control-from`` adds the
 stage-3 control branch to a stage-2 model, after checking both share one generation module.
+``--generation-from`` puts a later stage-1 run's generation module under a stage-2 model's
+interaction module: the start of a stage 2 (``--keep-interaction``) that re-fits the interaction
+module to it, which saves training one from a fresh copy.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from ..generate import DEFAULT_NAME, WEIGHTS
@@ -32,15 +36,30 @@ def merge_control(base, control):
     return model.eval()
 
 
+def swap_generation(base, generation):
+    """``base``'s model with ``generation``'s generation module (the two must share a normaliser)."""
+    if not (np.array_equal(base.mean, generation.mean) and np.array_equal(base.std, generation.std)):
+        raise SystemExit("the checkpoints were trained on different normalisers; their modules do not mix")
+    model = base.model
+    model.generation.load_state_dict(generation.model.generation.state_dict())
+    return model.eval()
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m core.tools.export", description=__doc__)
     p.add_argument("checkpoint", type=Path)
     p.add_argument("--control-from", type=Path, help="a stage-3 checkpoint whose control branch to add")
+    p.add_argument("--generation-from", type=Path, help="a stage-1 checkpoint whose generation module to use")
     p.add_argument("--out", type=Path, default=WEIGHTS / DEFAULT_NAME)
     p.add_argument("--full", action="store_true", help="keep float32")
     args = p.parse_args(argv)
     ckpt = load_checkpoint(args.checkpoint)
     model, meta = ckpt.model, {**ckpt.metadata, "exported_from": str(args.checkpoint)}
+    if args.generation_from:
+        generation = load_checkpoint(args.generation_from)
+        model = swap_generation(ckpt, generation)
+        meta["generation_module"] = {k: generation.metadata.get(k) for k in ("stage", "steps", "init")}
+        meta["generation_from"] = str(args.generation_from)
     if args.control_from:
         control = load_checkpoint(args.control_from)
         model = merge_control(ckpt, control)
