@@ -14,8 +14,9 @@ import re
 
 import numpy as np
 
-from . import layout, motion
-from .rotations import y_rotation
+from . import motion
+from .conditioning import pelvis_ground
+from .rotations import heading_of, y_rotation
 
 DISTANCE = 1.0  # metres between the pelvises at the end, as the walk-over pairs end
 MIN_TRAVEL = 0.5  # metres: a person who travels less is not walking anywhere; left as it is
@@ -38,28 +39,22 @@ def approaches(text: str) -> bool:
     return bool(_APPROACH.search(text))
 
 
-def _ground(features: np.ndarray) -> np.ndarray:
-    return features[:, layout.POSITIONS].reshape(len(features), -1, 3)[:, 0, [0, 2]]
-
-
 def arrive(walker: np.ndarray, target: np.ndarray) -> np.ndarray:
     """``walker``'s features [T, 262] moved rigidly so that its last frame's pelvis is
     ``DISTANCE`` in front of ``target``'s (features [T', 262], same frame) at that moment, its
     last second of travel heading at the target's front. A walker that travels less than
     ``MIN_TRAVEL`` is returned as it is."""
-    path = _ground(walker)
+    path = pelvis_ground(walker)
     if np.linalg.norm(path[-1] - path[0]) < MIN_TRAVEL:
         return walker
     tail = path[-min(ARRIVAL_FRAMES, len(path)) :]
     travel = tail[-1] - tail[0] if np.linalg.norm(tail[-1] - tail[0]) > 1e-3 else path[-1] - path[0]
     end = min(len(walker), len(target)) - 1
     other = motion.positions_from_features(target[end])
-    front = motion.facing(other)[[0, 2]]
-    front = front / max(float(np.linalg.norm(front)), 1e-9)
-    goal = other[0, [0, 2]] + DISTANCE * front
-    # Turn the walk about the vertical so its arrival travels along -front (towards their front);
-    # headings are measured from +Z towards +X, as core.rotations.y_rotation turns.
-    turn = np.arctan2(-front[0], -front[1]) - np.arctan2(travel[0], travel[1])
+    front = motion.facing(other)  # a unit ground direction [3]
+    goal = other[0, [0, 2]] + DISTANCE * front[[0, 2]]
+    # Turn the walk about the vertical so its arrival travels along -front (towards their front).
+    turn = heading_of(-front) - heading_of(np.array([travel[0], 0.0, travel[1]]))
     R = y_rotation(turn)
     moved_end = R @ np.array([path[end, 0], 0.0, path[end, 1]])
     shift = np.array([goal[0] - moved_end[0], 0.0, goal[1] - moved_end[2]])
