@@ -500,11 +500,17 @@ class Generator:
             planted = planting.plant_positions(rigid, dec.contacts)
             rotations = motion.inverse_kinematics(planted, dec.offsets)
             rigid = motion.forward_kinematics(rotations, dec.positions[:, 0], dec.offsets)
+        # Rebuilt from its rotations, a body can bend its legs more than the network's joints did
+        # and end above the floor; the floor is found once more on the body that is returned.
+        lift = floor.floor_offsets(rigid, dec.contacts)
+        rigid[..., 1] -= lift[:, None]
+        root = dec.positions[:, 0].copy()
+        root[:, 1] -= lift
         return PersonMotion(
             text=text,
             positions=rigid,
             rotations=rotations,
-            root_translation=dec.positions[:, 0].copy(),
+            root_translation=root,
             contacts=dec.contacts,
             offsets=dec.offsets,
             fps=layout.FPS,
