@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from . import approach, floor, layout, motion, planting, proportions, sequence
+from . import abreast, approach, floor, layout, motion, planting, proportions, sequence
 from .conditioning import nearest_people, pelvis_ground
 from .model.checkpoint import Checkpoint, load_checkpoint
 from .model.control import (
@@ -349,6 +349,7 @@ class Generator:
             R_world, t_world = _world(people[0].placement)
             generated = []
         placed_alone = 0 if given else 1  # people whose placement moves only themselves
+        followers = 0  # later people given a place beside the first one (core.abreast)
         with self.lock:
             for k, spec in enumerate(people):
 
@@ -370,6 +371,16 @@ class Generator:
                     ground = ((world - t_world) @ R_world)[:, [0, 2]]  # world -> model frame
                     anchor = ground[np.isfinite(ground).all(axis=1)]  # a path wins over a placement
                     signal = control_signal(ground[: spec.frames])
+                elif (
+                    generated
+                    and spec.placement is None
+                    and abreast.side_by_side(f"{spec.text} {request.interaction_text}")
+                ):
+                    ground = abreast.beside(generated[0], followers + 1, spec.total_frames)
+                    if ground is not None:  # walks the first one's path, beside it
+                        followers += 1
+                        anchor = ground[np.isfinite(ground).all(axis=1)]
+                        signal = control_signal(ground[: spec.frames])
                 seed = spec.seed if spec.seed is not None else s.seed + 7919 * k
                 chosen = nearest_people([pelvis_ground(f) for f in generated], anchor, s.max_conditions)
                 feats = self._sample_mirrored(

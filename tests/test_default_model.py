@@ -105,6 +105,15 @@ def test_a_walker_walks_over_to_the_person_and_arrives_whole(generator):
     assert walker["facing_error"] < 30 and walker["largest_pelvis_step"] < 0.1
 
 
+def test_walkers_side_by_side_keep_abreast_and_whole(generator):
+    r = body_check.scene_case(generator, SamplerSettings(seed=0), "side by side")
+    assert all(r["checks"].values()), r
+    assert min(r["travels"]) > 2.0  # they walk, at one pace
+    for person in r["people"]:
+        assert person["facing_error"] < 30 and person["max_pelvis_speed"] < 6.0
+        assert person["floor_gap"] < 0.05 and person["bone_deviation"] < 0.01
+
+
 def test_a_crowd_of_32_keeps_apart_at_human_speeds(generator):
     from core.integrity import floor_gap, max_pelvis_speed, pelvis_distance
     from core.tools.bench import crowd_request
