@@ -87,7 +87,10 @@ class SamplerSettings:
     seed: int = 0
     eta: float = 0.0
     explicit_control: bool = True  # gradient steps toward path targets inside every DDIM step
-    implicit_control: bool = True  # the trained control branch, where the checkpoint has one
+    # The trained control branch as well, where the checkpoint has one. Off by default: with
+    # explicit guidance the path is followed as closely without it, and it costs realism
+    # (docs/CONTROL.md: real paths FID 143 with explicit guidance alone, 198 with both).
+    implicit_control: bool = False
     control_strength: float = 1.0
     face_path: bool = True  # a steered person turns to face along its path where the path moves
     mirror_left_prompts: bool = True  # see core.generate.leads_with_left

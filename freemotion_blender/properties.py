@@ -287,6 +287,17 @@ SAMPLER_SETTINGS = {
             default=SAMPLER_DEFAULTS.face_path,
         ),
     ),
+    "implicit_control": (
+        BoolProperty,
+        dict(
+            name="Learned Path Control",
+            description=(
+                "Also steer characters with a path through the model's trained control branch; off, "
+                "the path is followed by guidance alone, which keeps the motion more natural"
+            ),
+            default=SAMPLER_DEFAULTS.implicit_control,
+        ),
+    ),
     "plant_feet": (
         BoolProperty,
         dict(

@@ -217,6 +217,7 @@ def build_plan(scene, only: int | None = None) -> Plan:
             min_distance=sampler.min_distance,
             max_conditions=sampler.max_conditions,
             face_path=sampler.face_path,
+            implicit_control=sampler.implicit_control,
             plant_feet=sampler.plant_feet,
             precision=preferences.precision(),
         ),

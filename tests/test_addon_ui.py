@@ -277,7 +277,7 @@ first.prompt, first.seconds, first.placement, first.seed = "  a person waves  ",
 second.prompt, second.seconds, second.path = "a person walks", 2.0, path
 fm.interaction = " two friends meet "
 fm.sampler.steps, fm.sampler.guidance_scale, fm.sampler.control_strength = 12, 2.0, 0.5
-fm.sampler.face_path, fm.sampler.plant_feet = False, False
+fm.sampler.face_path, fm.sampler.plant_feet, fm.sampler.implicit_control = False, False, True
 plan = scene_run.build_plan(scene)
 people = plan.request.people
 RESULT["texts"] = [p.text for p in people]
@@ -293,7 +293,7 @@ RESULT["path_even"] = float(steps.max() - steps.min())
 RESULT["first_path"] = people[0].path
 s = plan.request.settings
 RESULT["settings"] = [s.steps, s.guidance_scale, s.control_strength, plan.request.interaction_text]
-RESULT["toggles"] = [s.face_path, s.plant_feet]
+RESULT["toggles"] = [s.face_path, s.plant_feet, s.implicit_control]
 RESULT["characters"] = [[c.label, c.name, c.start_frame, c.target] for c in plan.characters]
 """
 
@@ -310,7 +310,7 @@ def test_plan_maps_blender_space_to_model_space(extension_zip, tmp_path):
     assert start == pytest.approx([2.0, 0.0], abs=1e-6) and end == pytest.approx([2.0, -3.0], abs=1e-6)
     assert r["path_even"] < 1e-6
     assert r["settings"] == [12, 2.0, 0.5, "two friends meet"]
-    assert r["toggles"] == [False, False]
+    assert r["toggles"] == [False, False, True]
     assert r["characters"] == [
         ["Character 1", "Character 1", 1, None],
         ["Character 2", "Character 2", 1, None],
