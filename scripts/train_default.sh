@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # The default checkpoint's recipe, on the dataset cache (python -m core.tools.data build):
 #   stage 1 trains the generation module (two frames a token, rare actions drawn more often),
-#   then twice more from its own checkpoint with lower learning rates (warm restarts);
+#   then three more times from its own checkpoint with lower learning rates (warm restarts);
 #   stages 2 (interaction module) and 3 (control branch) both start from stage 1 with its
 #   generation module frozen, so they run side by side, one core each; stage 2 then goes on from
-#   its own interaction module at a lower rate (--keep-interaction), and export merges it with
-#   stage 3 into core/weights/freemotion_default. Every stage resumes from its run folder: rerun
+#   its own interaction module at a lower rate (--keep-interaction); after the last stage-1 run
+#   the interaction module is re-fitted to it and a new control branch trained, and export merges
+#   them into core/weights/freemotion_default. Every stage resumes from its run folder: rerun
 #   this script after an interruption. The embedded model was trained on a 2-core CPU, one core
 #   per run (--threads 1); on a GPU drop --threads and raise the steps and the batch.
 #   STAGE1_INIT=core/weights/freemotion_default.safetensors continues stage 1 from the committed
@@ -39,4 +40,20 @@ wait
 taskset -c 1 $PY -m core.tools.train --stage 2 --out runs/stage2b --init runs/stage2/last.safetensors \
     --keep-interaction --steps ${STAGE2B_STEPS:-6000} --minutes ${STAGE2B_MINUTES:-90} --batch-size 16 \
     --max-frames 200 --lr 5e-5 --warmup 50 --save-minutes 3 --threads $T --resume >> runs/stage2b.out 2>&1
-$PY -m core.tools.export runs/stage2b/last.safetensors --control-from runs/stage3/last.safetensors
+# A third warm restart of stage 1, rare actions drawn more often; the cosine is over 12000 steps,
+# the run stops at its time budget.
+taskset -c 1 $PY -m core.tools.train --stage 1 --out runs/stage1d --init runs/stage1c/last.safetensors \
+    --steps 12000 --minutes ${STAGE1D_MINUTES:-36} --batch-size 32 --lr 5e-5 --warmup 200 \
+    --balance 0.7 --save-minutes 3 --threads $T --resume >> runs/stage1d.out 2>&1
+# The interaction module re-fitted to the new generation module (it starts from stage 2b's, under
+# stage 1d's generation module) beside a new control branch on the other core.
+[ -f runs/stage2c_init.safetensors ] || $PY -m core.tools.export runs/stage2b/last.safetensors \
+    --generation-from runs/stage1d/last.safetensors --full --out runs/stage2c_init.safetensors
+taskset -c 1 $PY -m core.tools.train --stage 2 --out runs/stage2c --init runs/stage2c_init.safetensors \
+    --keep-interaction --steps ${STAGE2C_STEPS:-3000} --minutes ${STAGE2C_MINUTES:-34} --batch-size 16 \
+    --max-frames 200 --lr 5e-5 --warmup 50 --save-minutes 3 --threads $T --resume >> runs/stage2c.out 2>&1 &
+taskset -c 0 $PY -m core.tools.train --stage 3 --out runs/stage3b --init runs/stage1d/last.safetensors \
+    --steps ${STAGE3_STEPS:-2300} --minutes ${STAGE3_MINUTES:-30} --batch-size 16 --lr 2e-4 --warmup 100 \
+    --balance 0.5 --threads $T --resume >> runs/stage3b.out 2>&1 &
+wait
+$PY -m core.tools.export runs/stage2c/last.safetensors --control-from runs/stage3b/last.safetensors
