@@ -105,6 +105,14 @@ def test_a_walker_walks_over_to_the_person_and_arrives_whole(generator):
     assert walker["facing_error"] < 30 and walker["largest_pelvis_step"] < 0.1
 
 
+def test_salsa_partners_dance_together_whole(generator):
+    r = body_check.scene_case(generator, SamplerSettings(seed=0), "salsa")
+    assert all(r["checks"].values()), r  # 0.45-1.3 m apart on average, human speeds, on the floor
+    assert r["min_distance"] >= 0.3  # never inside each other
+    for person in r["people"]:
+        assert person["bone_deviation"] < 0.01 and person["max_pelvis_speed"] < 6.0
+
+
 def test_walkers_side_by_side_keep_abreast_and_whole(generator):
     r = body_check.scene_case(generator, SamplerSettings(seed=0), "side by side")
     assert all(r["checks"].values()), r
