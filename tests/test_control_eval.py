@@ -256,7 +256,8 @@ def test_the_whole_evaluation_on_a_tiny_model(generators):
     # The aggregate is the mean over the per-seed rows.
     per_seed = [rep["path"]["both"]["pelvis_cm"] for rep in result.replications]
     assert result.aggregate["path"]["both"]["pelvis_cm"].mean == pytest.approx(np.mean(per_seed))
-    assert result.goal_setting == "both" and result.goal["path"].setting == "both"
+    # The goal is checked on the product default.
+    assert result.goal_setting == "explicit" and result.goal["path"].setting == "explicit"
     pair = result.pair
     assert pair.real and pair.person1_identical and pair.person2_changed
     assert pair.aggregate["explicit"]["p2_pelvis_cm"].mean < pair.aggregate["none"]["p2_pelvis_cm"].mean

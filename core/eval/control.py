@@ -35,6 +35,7 @@ import numpy as np
 from .. import generate, integrity, motion
 from ..data.sampling import MAX_FEATURE_FRAMES
 from ..provenance import git_commit
+from ..scene import SamplerSettings
 from . import metrics
 from .command import outputs, parse, parser, report_head, sha256, shown, start_run
 from .metrics import retrieval_metrics
@@ -471,7 +472,9 @@ def evaluate_control(
     bs = min(batch_size, len(clips))
     real = real_row(clips, evaluator, reference_emb, batch_size, np.random.default_rng(rep_seeds[0] + 5))
     agg[REAL] = aggregate([real])
-    target = "both" if has_branch else "explicit"
+    # The goal is checked on what a user gets: the product's default settings.
+    product = SamplerSettings()
+    target = "both" if has_branch and product.implicit_control and product.explicit_control else "explicit"
     result = ControlResult(
         date=time.strftime("%Y-%m-%d %H:%M"),
         command="core.eval.control.evaluate_control(...)",
@@ -511,7 +514,8 @@ def evaluate_control(
         goal={v: goal(agg[v], target) for v in VARIANTS},
         goal_setting=target,
         branch_note=(
-            "The checkpoint has a control branch: all four settings are evaluated."
+            "The checkpoint has a control branch: all four settings are evaluated; the goal is "
+            f"checked on `{target}`, the product's default (SamplerSettings)."
             if has_branch
             else "**This checkpoint has no control branch: implicit guidance cannot be evaluated, so the "
             "`implicit` and `both` rows are absent; with this checkpoint `both` is exactly `explicit` "
