@@ -102,9 +102,13 @@ class Trainer:
         )
         data_seed = args.seed * 1000 + self.rank
         if args.stage == 1:
-            self.data = SingleMotionDataset(self.cache, "train", seed=data_seed, balance=args.balance)
+            self.data = SingleMotionDataset(
+                self.cache, "train", seed=data_seed, balance=args.balance, from_start=args.from_start
+            )
         elif args.stage == 3:
-            self.data = HintMotionDataset(self.cache, "train", seed=data_seed, balance=args.balance)
+            self.data = HintMotionDataset(
+                self.cache, "train", seed=data_seed, balance=args.balance, from_start=args.from_start
+            )
         else:
             self.data = PairMotionDataset(
                 self.cache, "train", seed=data_seed, real_fraction=args.real_fraction
@@ -336,6 +340,12 @@ def parse_args(argv=None):
         type=float,
         default=0.5,
         help="stages 1 and 3: draw an action with n clips in proportion to n^(1 - balance) (0 = uniform)",
+    )
+    p.add_argument(
+        "--from-start",
+        type=float,
+        default=0.0,
+        help="stages 1 and 3: share of crops that start at the clip's first frame, where its action begins",
     )
     p.add_argument("--lr", type=float, default=2e-4)
     p.add_argument("--weight-decay", type=float, default=2e-5)

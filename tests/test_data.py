@@ -131,6 +131,33 @@ def test_single_samples_are_recanonicalised_crops(user_cache):
         assert np.allclose(vel[:-1], pos[1:] - pos[:-1], atol=1e-5)
 
 
+def test_crops_from_the_start_begin_where_the_clip_does():
+    from core.data.sampling import crop
+
+    assert crop(np.random.default_rng(3), 200, 80, 1.0) == slice(0, 80)
+    rng = np.random.default_rng(0)
+    starts = [crop(rng, 200, 80, 0.5).start for _ in range(2000)]
+    assert 0.45 < np.mean(np.array(starts) == 0) < 0.56  # half from the start, the rest anywhere
+    assert len(set(starts)) > 60
+    # Off, the windows are the ones drawn before the option existed (same random stream).
+    a, b = np.random.default_rng(5), np.random.default_rng(5)
+    assert [crop(a, 200, 80) for _ in range(50)] == [
+        slice(s, s + 80) for s in (int(b.integers(0, 121)) for _ in range(50))
+    ]
+    assert crop(np.random.default_rng(0), 50, 80, 1.0) == slice(0, 50)  # a short clip: all of it
+
+
+def test_single_samples_can_start_where_the_clip_does(user_cache):
+    out, _, _ = user_cache
+    cache = Cache.load(out)
+    data = dataset.SingleMotionDataset(cache, "val", max_frames=30, seed=1, from_start=1.0)
+    entry, partner, _ = data.items[0]
+    (first,) = motion.recanonicalize(cache.clip(entry, partner)[:30])
+    np.testing.assert_allclose(data[0]["motion"], first, atol=1e-6)
+    with pytest.raises(ValueError, match="from_start"):
+        dataset.SingleMotionDataset(cache, "val", from_start=1.5)
+
+
 def test_pair_samples_keep_the_real_distance(user_cache):
     out, _, _ = user_cache
     cache = Cache.load(out)

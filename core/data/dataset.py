@@ -28,10 +28,14 @@ class SingleMotionDataset:
         max_frames: int = MAX_FEATURE_FRAMES,
         seed: int = 0,
         balance: float = 0.0,
+        from_start: float = 0.0,
     ):
         if not 0.0 <= balance <= 1.0:
             raise ValueError(f"balance {balance} must be in 0..1")
+        if not 0.0 <= from_start <= 1.0:
+            raise ValueError(f"from_start {from_start} must be in 0..1")
         self.cache, self.max_frames, self.split = cache, max_frames, split
+        self.from_start = from_start  # share of crops that start at the clip's first frame
         self.rng = np.random.default_rng(seed)
         self.items = []
         for c in cache.clips(split):
@@ -53,7 +57,8 @@ class SingleMotionDataset:
 
     def __getitem__(self, i: int) -> dict:
         entry, partner, texts = self.items[i]
-        feats = self.cache.clip(entry, partner)[crop(self.rng, entry.frames, self.max_frames)]
+        window = crop(self.rng, entry.frames, self.max_frames, self.from_start)
+        feats = self.cache.clip(entry, partner)[window]
         text = texts[int(self.rng.integers(len(texts)))]
         if self.mirror and self.rng.random() < 0.5:
             feats, text = motion.mirror_features(feats), mirror_text(text)

@@ -13,10 +13,17 @@ from .cache import Cache, ClipEntry, SyntheticPair
 MAX_FEATURE_FRAMES = layout.MAX_FRAMES - 1  # 299, the longest crop: a 10 s clip has one feature frame fewer
 
 
-def crop(rng: np.random.Generator, frames: int, length: int) -> slice:
-    """A random window of ``length`` frames of a clip of ``frames`` (all of it when shorter)."""
+def crop(rng: np.random.Generator, frames: int, length: int, from_start: float = 0.0) -> slice:
+    """A random window of ``length`` frames of a clip of ``frames`` (all of it when shorter);
+    with probability ``from_start`` the window starts at the clip's first frame.
+
+    Windows that start anywhere teach the model that a clip may begin in the middle of its action
+    (a generated "a person bows" that starts bent over); a clip's first frame is where the
+    recorded action begins."""
     if frames <= length:
         return slice(0, frames)
+    if from_start > 0 and rng.random() < from_start:
+        return slice(0, length)
     s = int(rng.integers(0, frames - length + 1))
     return slice(s, s + length)
 
