@@ -248,7 +248,7 @@ class Trainer:
         a = self.args
         time_share = getattr(self, "elapsed", 0.0) / (a.minutes * 60) if a.minutes else 0.0
         for g in self.optim.param_groups:
-            g["lr"] = training_state.lr_at(self.step, a.steps, a.lr, a.warmup, time_share)
+            g["lr"] = training_state.lr_at(self.step, a.steps, a.lr, a.warmup, time_share, a.schedule)
         with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.amp):
             loss, terms = self.model.training_loss(batch, a.stage, self.normalizer)
         lap("losses")
@@ -340,6 +340,12 @@ def parse_args(argv=None):
         type=float,
         default=0.5,
         help="stages 1 and 3: draw an action with n clips in proportion to n^(1 - balance) (0 = uniform)",
+    )
+    p.add_argument(
+        "--schedule",
+        choices=("cosine", "constant"),
+        default="cosine",
+        help="learning rate after the warm-up: a cosine to zero over --steps or --minutes, or held",
     )
     p.add_argument(
         "--from-start",

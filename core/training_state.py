@@ -18,12 +18,18 @@ from safetensors.torch import load_file, save_file
 MOMENTS = ("exp_avg", "exp_avg_sq")
 
 
-def lr_at(step: int, total: int, base: float, warmup: int, time_share: float = 0.0) -> float:
+def lr_at(
+    step: int, total: int, base: float, warmup: int, time_share: float = 0.0, schedule: str = "cosine"
+) -> float:
     """Linear warm-up, then a cosine to zero over the steps or over the time budget (``time_share``:
     the share of it spent), whichever runs out first: a run capped by minutes still anneals, on
-    any machine, whatever its speed."""
+    any machine, whatever its speed. ``schedule="constant"`` holds ``base`` after the warm-up:
+    in every stage-1 run the samples lost diversity and FID doubled once a cosine went below
+    about half its rate (docs/TRAINING.md), and the EMA of the weights does the averaging."""
     if step < warmup:
         return base * (step + 1) / warmup
+    if schedule == "constant":
+        return base
     progress = max((step - warmup) / max(1, total - warmup), time_share)
     return base * 0.5 * (1 + math.cos(math.pi * min(1.0, progress)))
 

@@ -177,6 +177,9 @@ def test_the_learning_rate_anneals_over_whichever_budget_runs_out_first():
     assert training_state.lr_at(505, 1000, 1.0, 10) == pytest.approx(0.5)  # half the steps
     assert training_state.lr_at(20, 1000, 1.0, 10, time_share=0.5) == pytest.approx(0.5)  # half the minutes
     assert training_state.lr_at(20, 1000, 1.0, 10, time_share=1.2) == 0.0
+    # Held: after the warm-up the rate stays, whatever the steps or minutes spent.
+    assert training_state.lr_at(0, 1000, 1.0, 10, schedule="constant") == pytest.approx(0.1)
+    assert training_state.lr_at(990, 1000, 1.0, 10, 0.9, schedule="constant") == 1.0
 
 
 def test_a_packed_cache_trains_with_caption_vectors_and_loader_workers(cache, tmp_path):
