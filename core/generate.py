@@ -369,18 +369,16 @@ class Generator:
                     path = np.asarray(spec.path, dtype=np.float64)
                     world = np.stack([path[:, 0], np.zeros(len(path)), path[:, 1]], -1)
                     ground = ((world - t_world) @ R_world)[:, [0, 2]]  # world -> model frame
-                    anchor = ground[np.isfinite(ground).all(axis=1)]  # a path wins over a placement
-                    signal = control_signal(ground[: spec.frames])
                 elif (
                     generated
                     and spec.placement is None
                     and abreast.side_by_side(f"{spec.text} {request.interaction_text}")
-                ):
+                ):  # walks the first one's path, beside it
                     ground = abreast.beside(generated[0], followers + 1, spec.total_frames)
-                    if ground is not None:  # walks the first one's path, beside it
-                        followers += 1
-                        anchor = ground[np.isfinite(ground).all(axis=1)]
-                        signal = control_signal(ground[: spec.frames])
+                    followers += int(ground is not None)
+                if ground is not None:
+                    anchor = ground[np.isfinite(ground).all(axis=1)]  # a path wins over a placement
+                    signal = control_signal(ground[: spec.frames])
                 seed = spec.seed if spec.seed is not None else s.seed + 7919 * k
                 chosen = nearest_people([pelvis_ground(f) for f in generated], anchor, s.max_conditions)
                 feats = self._sample_mirrored(
@@ -513,15 +511,12 @@ class Generator:
             rigid = motion.forward_kinematics(rotations, dec.positions[:, 0], dec.offsets)
         # Rebuilt from its rotations, a body can bend its legs more than the network's joints did
         # and end above the floor; the floor is found once more on the body that is returned.
-        lift = floor.floor_offsets(rigid, dec.contacts)
-        rigid[..., 1] -= lift[:, None]
-        root = dec.positions[:, 0].copy()
-        root[:, 1] -= lift
+        rigid[..., 1] -= floor.floor_offsets(rigid, dec.contacts)[:, None]
         return PersonMotion(
             text=text,
             positions=rigid,
             rotations=rotations,
-            root_translation=root,
+            root_translation=rigid[:, 0].copy(),  # the pelvis is the root joint
             contacts=dec.contacts,
             offsets=dec.offsets,
             fps=layout.FPS,
