@@ -101,12 +101,9 @@ class Trainer:
             text_module.EmbeddingTable.load(args.texts) if args.texts else text_module.get_encoder()
         )
         data_seed = args.seed * 1000 + self.rank
-        if args.stage == 1:
-            self.data = SingleMotionDataset(
-                self.cache, "train", seed=data_seed, balance=args.balance, from_start=args.from_start
-            )
-        elif args.stage == 3:
-            self.data = HintMotionDataset(
+        if args.stage in (1, 3):
+            single = SingleMotionDataset if args.stage == 1 else HintMotionDataset
+            self.data = single(
                 self.cache, "train", seed=data_seed, balance=args.balance, from_start=args.from_start
             )
         else:
