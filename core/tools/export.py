@@ -12,6 +12,7 @@ module to it, which saves training one from a fresh copy.
 from __future__ import annotations
 
 import argparse
+import copy
 import sys
 from pathlib import Path
 
@@ -24,12 +25,13 @@ from ..model.freemotion import SPATIAL_MODULES
 
 
 def merge_control(base, control):
-    """``base`` (stage 2) plus ``control``'s branch (stage 3) as one model."""
-    gen_a, gen_b = base.model.generation.state_dict(), control.model.generation.state_dict()
+    """The model ``base`` (stage 2) plus the checkpoint ``control``'s branch (stage 3) as a new
+    model; ``base`` is left as it was."""
+    gen_a, gen_b = base.generation.state_dict(), control.model.generation.state_dict()
     differ = [k for k in gen_a if not torch.equal(gen_a[k], gen_b[k])]
     if differ:
         raise SystemExit(f"the checkpoints have different generation modules ({len(differ)} tensors differ)")
-    model = base.model.with_control_branch()
+    model = copy.deepcopy(base).with_control_branch()
     branch = {k: v for k, v in control.model.state_dict().items() if k.split(".")[0] in SPATIAL_MODULES}
     missing, unexpected = model.load_state_dict(branch, strict=False)
     assert not unexpected and not any(k.split(".")[0] in SPATIAL_MODULES for k in missing)
@@ -37,10 +39,11 @@ def merge_control(base, control):
 
 
 def swap_generation(base, generation):
-    """``base``'s model with ``generation``'s generation module (the two must share a normaliser)."""
+    """A copy of the checkpoint ``base``'s model with the checkpoint ``generation``'s generation
+    module (the two must share a normaliser); ``base`` is left as it was."""
     if not (np.array_equal(base.mean, generation.mean) and np.array_equal(base.std, generation.std)):
         raise SystemExit("the checkpoints were trained on different normalisers; their modules do not mix")
-    model = base.model
+    model = copy.deepcopy(base.model)
     model.generation.load_state_dict(generation.model.generation.state_dict())
     return model.eval()
 
@@ -62,7 +65,7 @@ def main(argv=None) -> int:
         meta["generation_from"] = str(args.generation_from)
     if args.control_from:
         control = load_checkpoint(args.control_from)
-        model = merge_control(ckpt, control)
+        model = merge_control(model, control)
         keys = ("stage", "steps", "train_seconds", "init")
         meta["control_branch"] = {k: control.metadata.get(k) for k in keys}
         meta["control_from"] = str(args.control_from)
