@@ -378,11 +378,14 @@ class Generator:
                     followers += int(ground is not None)
                 if ground is not None:
                     anchor = ground[np.isfinite(ground).all(axis=1)]  # a path wins over a placement
-                    signal = control_signal(ground[: spec.frames])
                 seed = spec.seed if spec.seed is not None else s.seed + 7919 * k
                 chosen = nearest_people([pelvis_ground(f) for f in generated], anchor, s.max_conditions)
+                # With conditions, no longer at once than the interaction module was trained on.
+                first, *more = sequence.pieces(spec.frames) if chosen else [spec.frames]
+                if ground is not None:
+                    signal = control_signal(ground[:first])
                 feats = self._sample_mirrored(
-                    spec.frames,
+                    first,
                     spec.text,
                     request,
                     [generated[i] for i in chosen],
@@ -391,6 +394,9 @@ class Generator:
                     seed,
                     on_step,
                 )
+                for j, frames in enumerate(more, 1):
+                    own, own_seed = Action(spec.text, frames), seed + 15485863 * j
+                    feats = self._continue(feats, own, generated, request, own_seed, ground, on_step)
                 if k == 0 and not given and signal is None:
                     # Person 1 starts exactly at its placement (the world origin of the scene) and
                     # later people read it in its canonical frame, as in the training pairs.

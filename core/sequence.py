@@ -18,6 +18,22 @@ from .scene import SEQUENCE_OVERLAP
 
 OVERLAP = SEQUENCE_OVERLAP  # frames (2/3 s) of the motion so far that a next action starts from
 BLEND = 20  # frames after the overlap over which the body eases from its held pose into the new action
+# The longest pair crop stage 2 trains the interaction module on (`--max-frames 200`; the synthetic
+# pairs are mostly shorter still, as long as the shorter of two clips). Asked for more, it
+# extrapolates: a later person walking beside the first one sprinted off at 8 m/s after 6-7 s.
+PAIR_FRAMES = 200
+
+
+def pieces(frames: int, longest: int = PAIR_FRAMES) -> list[int]:
+    """New frames of each clip in which a person with conditions and ``frames`` frames is sampled:
+    the fewest clips of at most ``longest`` frames, each after the first also holding the
+    ``OVERLAP`` frames before it, all of one length (within a frame)."""
+    if frames <= longest:
+        return [frames]
+    n = -(-(frames - longest) // (longest - OVERLAP))  # continuations needed
+    base, extra = divmod(frames + n * OVERLAP, n + 1)  # clip lengths, overlaps included
+    clips = [base + (i < extra) for i in range(n + 1)]
+    return [clips[0]] + [c - OVERLAP for c in clips[1:]]
 
 
 def windows(people: list[np.ndarray], start: int, frames: int) -> list[np.ndarray]:

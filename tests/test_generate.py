@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core import generate, motion
+from core import generate, motion, sequence
 from core.model.checkpoint import save_checkpoint
 from core.model.config import ModelConfig
 from core.model.freemotion import FreeMotion
@@ -387,3 +387,30 @@ def test_bad_given_people_get_a_clear_error(tiny_checkpoint, given, message):
         generate.generate_scene(
             SceneRequest([PersonSpec("a person waves", 30)], "", given=given), tiny_checkpoint
         )
+
+
+@pytest.mark.parametrize("frames", [30, 200, 201, 240, 299, 380, 381, 900])
+def test_a_conditioned_person_is_cut_into_pieces_the_interaction_module_was_trained_on(frames):
+    first, *more = sequence.pieces(frames)
+    clips = [first] + [m + sequence.OVERLAP for m in more]  # a continuation holds the overlap too
+    assert first + sum(more) == frames and max(clips) <= sequence.PAIR_FRAMES
+    assert max(clips) - min(clips) <= 1
+    longest = sequence.PAIR_FRAMES - sequence.OVERLAP
+    assert len(more) == max(0, -(-(frames - sequence.PAIR_FRAMES) // longest))  # the fewest clips
+
+
+def test_a_later_person_longer_than_a_trained_pair_is_sampled_in_pieces(tiny_checkpoint, monkeypatch):
+    lengths = []
+    real_sample = generate.Generator._sample_person
+
+    def sample(self, frames, text, conditions, *args, **kwargs):
+        lengths.append((frames, len(conditions)))
+        return real_sample(self, frames, text, conditions, *args, **kwargs)
+
+    monkeypatch.setattr(generate.Generator, "_sample_person", sample)
+    out = generate.generate_scene(request(2, frames=240, plant_feet=False), tiny_checkpoint)
+    # The first person alone in one clip of 240; the second with it as a condition in two clips
+    # of 130: the first 130 frames, then a continuation holding the last 20 and adding 110.
+    assert lengths == [(240, 0), (130, 1), (130, 1)]
+    assert [p.positions.shape[0] for p in out] == [240, 240]
+    assert all(np.isfinite(p.positions).all() for p in out)
