@@ -271,35 +271,69 @@ class Trainer:
         torch._foreach_lerp_(self.ema_params, self.model_params, 1 - decay)
 
     def run(self) -> None:
+        """Train to ``--steps`` or ``--minutes``, saving every ``--save-minutes``. A run whose loss
+        diverges stops without saving (raises :class:`Diverged`): the last state saved before
+        it is what ``--resume`` continues from."""
         a = self.args
         start = time.time() - getattr(self, "resumed_elapsed", 0.0)
         last_save, window, t_window = time.time(), [], time.time()
+        watch = training_state.LossWatch()
         while self.step < a.steps:
             self.elapsed = time.time() - start
             if a.minutes and self.elapsed > a.minutes * 60:
                 break
             loss, terms = self.train_step(self.batch())
             window.append({"loss": float(loss.detach()), **{k: float(v) for k, v in terms.items()}})
-            if self.step % a.log_every == 0 and self.rank == 0:
+            if self.step % a.log_every == 0:
                 mean = {k: np.mean([w[k] for w in window]) for k in window[0]}
-                rate = len(window) / (time.time() - t_window)
-                line = (
-                    f"stage {a.stage} step {self.step}/{a.steps} loss {mean['loss']:.4f} "
-                    + " ".join(f"{k} {v:.4f}" for k, v in mean.items() if k != "loss")
-                    + f" | {rate:.2f} steps/s lr {self.optim.param_groups[0]['lr']:.2e} "
-                    f"elapsed {self.elapsed / 60:.1f} min"
-                )
-                print(line, flush=True)
-                with open(self.log_path, "a") as log:
-                    log.write(line + "\n")
+                watch.add(self._everyones(mean["loss"]))
+                if self.rank == 0:
+                    self._log(mean, len(window) / (time.time() - t_window))
                 window, t_window = [], time.time()
-            if time.time() - last_save > a.save_minutes * 60:
+                if watch.diverged():
+                    ref = watch.reference()
+                    before = f" against {ref:.4g} before" if ref is not None else ""
+                    raise Diverged(
+                        f"stage {a.stage} diverged at step {self.step} (loss {watch.means[-1]:.4g}"
+                        f"{before}); nothing saved since. --resume continues from the last saved "
+                        "state; a lower --lr may be needed"
+                    )
+            # Saved only once the loss has a history to be judged against (a few windows after a
+            # resume) and is not rising away from it.
+            due = time.time() - last_save > a.save_minutes * 60
+            if due and watch.reference() is not None and watch.settled():
                 self._save()
                 last_save = time.time()
         self.elapsed = time.time() - start
+        if not watch.settled():
+            raise Diverged(f"stage {a.stage} ended with its loss still rising; the last saved state is kept")
         self._save()
         if self.rank == 0:
             print(f"saved {self.out / 'last.safetensors'} at step {self.step}", flush=True)
+
+    def _everyones(self, value: float) -> float:
+        """``value`` averaged over the processes of a multi-GPU run, so they all stop together."""
+        if not self.distributed:
+            return float(value)
+        t = torch.tensor([float(value)], dtype=torch.float64, device=self.device)
+        torch.distributed.all_reduce(t)
+        return float(t) / torch.distributed.get_world_size()
+
+    def _log(self, mean: dict, rate: float) -> None:
+        a = self.args
+        line = (
+            f"stage {a.stage} step {self.step}/{a.steps} loss {mean['loss']:.4f} "
+            + " ".join(f"{k} {v:.4f}" for k, v in mean.items() if k != "loss")
+            + f" | {rate:.2f} steps/s lr {self.optim.param_groups[0]['lr']:.2e} "
+            f"elapsed {self.elapsed / 60:.1f} min"
+        )
+        print(line, flush=True)
+        with open(self.log_path, "a") as log:
+            log.write(line + "\n")
+
+
+class Diverged(RuntimeError):
+    """The training loss ran away; the run stopped without saving over its last good state."""
 
 
 def parse_args(argv=None):

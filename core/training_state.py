@@ -34,6 +34,41 @@ def lr_at(
     return base * 0.5 * (1 + math.cos(math.pi * min(1.0, progress)))
 
 
+class LossWatch:
+    """The means of the last few logging windows of the training loss, to tell a run that has
+    diverged from one that is noisy. A stage-1 run held at 4.5e-5 went from a window mean of 0.075
+    to 0.43 within 250 steps and to 900 within 1,000, and its next saves replaced the last good
+    state; window means of a healthy run vary by about ±20 %."""
+
+    def __init__(self, history: int = 20, diverged: float = 3.0, unsettled: float = 1.5):
+        self.history, self.diverged_at, self.unsettled_at = history, diverged, unsettled
+        self.means: list[float] = []
+
+    def add(self, mean: float) -> None:
+        self.means = [*self.means, float(mean)][-(self.history + 2) :]
+
+    def reference(self) -> float | None:
+        """The median of the windows before the last two (None until there are four)."""
+        earlier = self.means[:-2][-self.history :]
+        return float(sorted(earlier)[len(earlier) // 2]) if len(earlier) >= 4 else None
+
+    def diverged(self) -> bool:
+        """A window that is not finite, or the last two over ``diverged`` × the median before."""
+        if self.means and not math.isfinite(self.means[-1]):
+            return True
+        ref = self.reference()
+        return ref is not None and min(self.means[-2:]) > self.diverged_at * ref
+
+    def settled(self) -> bool:
+        """Whether a state saved now is a good one to keep: the last window finite and within
+        ``unsettled`` × the median of the windows before it."""
+        if not self.means:
+            return True
+        ref = self.reference()
+        last = self.means[-1]
+        return math.isfinite(last) and (ref is None or last <= self.unsettled_at * ref)
+
+
 def model_tensors(model: torch.nn.Module, prefix: str = "") -> dict[str, torch.Tensor]:
     """The raw weights of ``model`` under ``<prefix>model.``."""
     return {f"{prefix}model.{k}": t.detach().cpu().contiguous() for k, t in model.state_dict().items()}

@@ -226,3 +226,33 @@ def test_stage_two_can_continue_an_interaction_module(cache, tmp_path):
         args = training.parse_args([*base, *flags] + ["--keep-interaction"] * keep)
         start = training.Trainer(args).model.interaction.state_dict()
         assert all(torch.equal(v, trained[k]) for k, v in start.items()) == same
+
+
+def test_a_noisy_loss_is_not_divergence_and_a_runaway_one_is():
+    rng = np.random.default_rng(0)
+    watch = training_state.LossWatch()
+    for mean in 0.075 * (1 + 0.2 * rng.uniform(-1, 1, 200)):  # ±20 %, as a healthy run's windows
+        watch.add(mean)
+        assert not watch.diverged() and watch.settled()
+    watch.add(0.2)  # one bad window: not saved over, not stopped
+    assert not watch.settled() and not watch.diverged()
+    watch.add(0.43)  # the windows of the stage-1 run that ran away (0.075 before)
+    assert not watch.diverged()
+    watch.add(0.70)  # two in a row over 3x the median: stopped
+    assert watch.diverged()
+    nan = training_state.LossWatch()
+    nan.add(float("nan"))
+    assert nan.diverged() and not nan.settled()
+
+
+def test_a_diverging_run_stops_and_keeps_its_last_good_state(cache, tmp_path):
+    out = tmp_path / "run"
+    base = ["--stage", "1", "--cache", str(cache), "--out", str(out), *TINY, *FAST]
+    assert train.main([*base, "--steps", "6"]) == 0
+    before = (out / "last.train.safetensors").read_bytes(), (out / "last.safetensors").read_bytes()
+    # A learning rate of 100 wrecks the weights within a few steps; saving every step would write
+    # the wreck over the good state if nothing watched the loss.
+    argv = [*base, "--steps", "200", "--lr", "100", "--warmup", "1", "--save-minutes", "0", "--resume"]
+    assert train.main(argv) == 1
+    assert (out / "last.train.safetensors").read_bytes() == before[0]
+    assert (out / "last.safetensors").read_bytes() == before[1]

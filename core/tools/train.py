@@ -10,14 +10,18 @@ import sys
 
 import torch
 
-from ..training import Trainer, parse_args
+from ..training import Diverged, Trainer, parse_args
 
 
 def main(argv=None) -> int:
     args = parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
-    Trainer(args).run()
+    try:
+        Trainer(args).run()
+    except Diverged as e:
+        print(f"error: {e}", file=sys.stderr, flush=True)
+        return 1
     return 0
 
 
