@@ -471,7 +471,7 @@ class Generator:
             on_step,
             prefix=motion.rigid(prefix, R, t),
         )
-        out = sequence.ease_in(out)
+        out = sequence.ease_in(out, move_pelvis=signal is None)
         return np.concatenate([feats, motion.rigid(out, R.T, -R.T @ t)[sequence.OVERLAP :]])
 
     def _kept_apart(self, feats: np.ndarray, others: list[np.ndarray], distance: float) -> np.ndarray:

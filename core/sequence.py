@@ -53,9 +53,11 @@ def inpaint_hook(prefix: torch.Tensor):
     return hook
 
 
-def ease_in(clip: np.ndarray) -> np.ndarray:
+def ease_in(clip: np.ndarray, move_pelvis: bool = True) -> np.ndarray:
     """``clip`` with its first ``BLEND`` frames after the overlap eased from the overlap's last pose
-    into the new action's (the pose relative to the pelvis and its heading, smoothstep weights).
+    into the new action's (the pose relative to the pelvis and its heading, smoothstep weights),
+    and its pelvis from the overlap's ground velocity into the new one's unless ``move_pelvis`` is
+    off: a clip that follows a drawn path is on it already, and moving it would leave it.
 
     Holding the overlap does not make the network agree with it everywhere: a wave may start with
     the arm already up, a half-metre jump of the wrist in one frame; and the sample's ground
@@ -76,14 +78,15 @@ def ease_in(clip: np.ndarray) -> np.ndarray:
     rel = (1 - w) * held + w * own
     # The pelvis, too, eases from the overlap's ground velocity into the new action's, and the
     # frames after the ease follow on from where it ends.
-    pelvis = pos[:, 0].copy()
-    step = np.diff(pos[last:, 0], axis=0)  # [T - last - 1, 3], step into frame last + 1 + i
-    carried = np.concatenate([pelvis[last : last + 1] - pelvis[last - 1 : last]] * len(frames))
-    n = len(frames)
-    step[:n, [0, 2]] = (1 - w[:, 0]) * carried[:, [0, 2]] + w[:, 0] * step[:n, [0, 2]]
-    pelvis[last + 1 :, [0, 2]] = pelvis[last, [0, 2]] + np.cumsum(step[:, [0, 2]], axis=0)
-    moved = pelvis[:, None] - pos[:, :1]
-    pos[last + 1 :] += moved[last + 1 :]
+    if move_pelvis:
+        pelvis = pos[:, 0].copy()
+        step = np.diff(pos[last:, 0], axis=0)  # [T - last - 1, 3], step into frame last + 1 + i
+        carried = np.concatenate([pelvis[last : last + 1] - pelvis[last - 1 : last]] * len(frames))
+        n = len(frames)
+        step[:n, [0, 2]] = (1 - w[:, 0]) * carried[:, [0, 2]] + w[:, 0] * step[:n, [0, 2]]
+        pelvis[last + 1 :, [0, 2]] = pelvis[last, [0, 2]] + np.cumsum(step[:, [0, 2]], axis=0)
+        moved = pelvis[:, None] - pos[:, :1]
+        pos[last + 1 :] += moved[last + 1 :]
     pos[frames] = pos[frames, :1] + np.einsum("tjk,tlk->tjl", rel, y_rotation(h))
     out = clip.copy()
     out[:, layout.POSITIONS] = pos.reshape(T, -1)

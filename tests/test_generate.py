@@ -414,3 +414,19 @@ def test_a_later_person_longer_than_a_trained_pair_is_sampled_in_pieces(tiny_che
     assert lengths == [(240, 0), (130, 1), (130, 1)]
     assert [p.positions.shape[0] for p in out] == [240, 240]
     assert all(np.isfinite(p.positions).all() for p in out)
+
+
+def test_a_drawn_path_is_followed_past_the_seam_of_a_next_action(tiny_checkpoint):
+    from core.scene import Action
+
+    first, more = 60, 60
+    # Along x until the seam, then a right angle: along z at twice the speed.
+    along = np.stack([np.linspace(0, 2, first), np.zeros(first)], -1)
+    turned = np.stack([np.full(more, 2.0), np.linspace(0, 4, more + 1)[1:]], -1)
+    path = np.concatenate([along, turned])
+    spec = PersonSpec("a person walks", first, seed=3, path=path, then=[Action("a person runs", more)])
+    out = generate.generate_scene(SceneRequest([spec], "", SamplerSettings(5)), tiny_checkpoint)[0]
+    err = np.linalg.norm(out.positions[:, 0, [0, 2]] - path, axis=-1)
+    # Easing into the next action used to carry the held clip's pelvis velocity on and leave the
+    # path for every frame after the seam.
+    assert err[:first].mean() < 0.02 and err[first:].mean() < 0.02
