@@ -122,6 +122,23 @@ def test_walkers_side_by_side_keep_abreast_and_whole(generator):
         assert person["floor_gap"] < 0.05 and person["bone_deviation"] < 0.01
 
 
+def test_a_later_walker_stays_with_the_first_past_the_length_of_a_trained_pair(generator):
+    # 8 s, longer than the 200-frame pairs of stage 2: sampled at once, the second walker
+    # sprinted off at 8 m/s after 6-7 s and ended 6 m ahead of the first.
+    r = body_check.scene_case(generator, SamplerSettings(seed=2), "circle of 2")
+    assert all(r["checks"].values()), r
+    for person in r["people"]:
+        assert person["max_pelvis_speed"] < 4.0 and person["largest_pelvis_step"] < 0.15
+    (a, b) = generator.generate(
+        SceneRequest(
+            [PersonSpec("a person walks in a circle", 240)] * 2,
+            "2 people walk in a circle together",
+            SamplerSettings(seed=2),
+        )
+    )
+    assert np.linalg.norm(a.positions[-1, 0, [0, 2]] - b.positions[-1, 0, [0, 2]]) < 3.0
+
+
 def test_a_crowd_of_32_keeps_apart_at_human_speeds(generator):
     from core.integrity import floor_gap, max_pelvis_speed, pelvis_distance
     from core.tools.bench import crowd_request
