@@ -6,7 +6,8 @@
 #   generation module frozen, so they run side by side, one core each; stage 2 then goes on from
 #   its own interaction module at a lower rate (--keep-interaction); after the last stage-1 run
 #   the interaction module is re-fitted to it and a new control branch trained, and export merges
-#   them into core/weights/freemotion_default. Every stage resumes from its run folder: rerun
+#   them into core/weights/freemotion_default; then the same after two more stage-1 runs at a held
+#   rate. Every stage resumes from its run folder: rerun
 #   this script after an interruption. The embedded model was trained on a 2-core CPU, one core
 #   per run (--threads 1); on a GPU drop --threads and raise the steps and the batch.
 #   STAGE1_INIT=core/weights/freemotion_default.safetensors continues stage 1 from the committed
@@ -56,4 +57,24 @@ taskset -c 0 $PY -m core.tools.train --stage 3 --out runs/stage3b --init runs/st
     --steps ${STAGE3_STEPS:-2300} --minutes ${STAGE3_MINUTES:-30} --batch-size 16 --lr 2e-4 --warmup 100 \
     --balance 0.5 --threads $T --resume >> runs/stage3b.out 2>&1 &
 wait
-$PY -m core.tools.export runs/stage2c/last.safetensors --control-from runs/stage3b/last.safetensors
+# Two more stage-1 runs at a held rate (a decaying one below about 2.5e-5 doubled FID): the first
+# decays with its 150-minute budget and was stopped at step 6450 (lr 2.5e-5); the second holds
+# 4.5e-5 and starts half of its crops at the clip's first frame; step 1991 is the default's.
+taskset -c 1 $PY -m core.tools.train --stage 1 --out runs/stage1e --init runs/stage1d/last.safetensors \
+    --steps ${STAGE1E_STEPS:-6450} --minutes 150 --batch-size 32 --lr 4.5e-5 --warmup 100 \
+    --balance 0.7 --save-minutes 3 --threads $T --resume >> runs/stage1e.out 2>&1
+taskset -c 1 $PY -m core.tools.train --stage 1 --out runs/stage1f --init runs/stage1e/last.safetensors \
+    --steps ${STAGE1F_STEPS:-1991} --schedule constant --batch-size 32 --lr 4.5e-5 --warmup 100 \
+    --balance 0.7 --from-start 0.5 --save-minutes 3 --threads $T --resume >> runs/stage1f.out 2>&1
+# The interaction module re-fitted once more (the default's is its state after 30 of the 34
+# minutes, step 2611) beside a new control branch.
+[ -f runs/stage2d_init.safetensors ] || $PY -m core.tools.export runs/stage2c/last.safetensors \
+    --generation-from runs/stage1f/last.safetensors --full --out runs/stage2d_init.safetensors
+taskset -c 1 $PY -m core.tools.train --stage 2 --out runs/stage2d --init runs/stage2d_init.safetensors \
+    --keep-interaction --steps ${STAGE2D_STEPS:-3000} --minutes ${STAGE2D_MINUTES:-34} --batch-size 16 \
+    --max-frames 200 --lr 5e-5 --warmup 50 --save-minutes 3 --threads $T --resume >> runs/stage2d.out 2>&1 &
+taskset -c 0 $PY -m core.tools.train --stage 3 --out runs/stage3c --init runs/stage1f/last.safetensors \
+    --steps ${STAGE3_STEPS:-2300} --minutes ${STAGE3_MINUTES:-30} --batch-size 16 --lr 2e-4 --warmup 100 \
+    --balance 0.5 --threads $T --resume >> runs/stage3c.out 2>&1 &
+wait
+$PY -m core.tools.export runs/stage2d/last.safetensors --control-from runs/stage3c/last.safetensors
