@@ -17,6 +17,21 @@ cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 T=${THREADS:-1}
 mkdir -p runs
+# refit STAGE1 STAGE2_FROM STAGE2_RUN STAGE3_RUN: the interaction module of STAGE2_FROM re-fitted
+# to the generation module of STAGE1 (export --generation-from, then --keep-interaction), beside a
+# new control branch on STAGE1 on the other core.
+refit() {
+    [ -f runs/$3_init.safetensors ] || $PY -m core.tools.export runs/$2/last.safetensors \
+        --generation-from runs/$1/last.safetensors --full --out runs/$3_init.safetensors
+    taskset -c 1 $PY -m core.tools.train --stage 2 --out runs/$3 --init runs/$3_init.safetensors \
+        --keep-interaction --steps ${STAGE2_REFIT_STEPS:-3000} --minutes ${STAGE2_REFIT_MINUTES:-34} \
+        --batch-size 16 --max-frames 200 --lr 5e-5 --warmup 50 --save-minutes 3 --threads $T --resume \
+        >> runs/$3.out 2>&1 &
+    taskset -c 0 $PY -m core.tools.train --stage 3 --out runs/$4 --init runs/$1/last.safetensors \
+        --steps ${STAGE3_STEPS:-2300} --minutes ${STAGE3_MINUTES:-30} --batch-size 16 --lr 2e-4 \
+        --warmup 100 --balance 0.5 --threads $T --resume >> runs/$4.out 2>&1 &
+    wait
+}
 INIT1=()
 [ -n "${STAGE1_INIT:-}" ] && INIT1=(--init "$STAGE1_INIT")
 taskset -c 1 $PY -m core.tools.train --stage 1 --out runs/stage1 "${INIT1[@]}" --frames-per-token 2 \
@@ -46,17 +61,8 @@ taskset -c 1 $PY -m core.tools.train --stage 2 --out runs/stage2b --init runs/st
 taskset -c 1 $PY -m core.tools.train --stage 1 --out runs/stage1d --init runs/stage1c/last.safetensors \
     --steps 12000 --minutes ${STAGE1D_MINUTES:-36} --batch-size 32 --lr 5e-5 --warmup 200 \
     --balance 0.7 --save-minutes 3 --threads $T --resume >> runs/stage1d.out 2>&1
-# The interaction module re-fitted to the new generation module (it starts from stage 2b's, under
-# stage 1d's generation module) beside a new control branch on the other core.
-[ -f runs/stage2c_init.safetensors ] || $PY -m core.tools.export runs/stage2b/last.safetensors \
-    --generation-from runs/stage1d/last.safetensors --full --out runs/stage2c_init.safetensors
-taskset -c 1 $PY -m core.tools.train --stage 2 --out runs/stage2c --init runs/stage2c_init.safetensors \
-    --keep-interaction --steps ${STAGE2C_STEPS:-3000} --minutes ${STAGE2C_MINUTES:-34} --batch-size 16 \
-    --max-frames 200 --lr 5e-5 --warmup 50 --save-minutes 3 --threads $T --resume >> runs/stage2c.out 2>&1 &
-taskset -c 0 $PY -m core.tools.train --stage 3 --out runs/stage3b --init runs/stage1d/last.safetensors \
-    --steps ${STAGE3_STEPS:-2300} --minutes ${STAGE3_MINUTES:-30} --batch-size 16 --lr 2e-4 --warmup 100 \
-    --balance 0.5 --threads $T --resume >> runs/stage3b.out 2>&1 &
-wait
+# The interaction module re-fitted to the new generation module, and a new control branch.
+refit stage1d stage2b stage2c stage3b
 # Two more stage-1 runs at a held rate (a decaying one below about 2.5e-5 doubled FID): the first
 # decays with its 150-minute budget and was stopped at step 6450 (lr 2.5e-5); the second holds
 # 4.5e-5 and starts half of its crops at the clip's first frame; step 1991 is the default's.
@@ -68,13 +74,5 @@ taskset -c 1 $PY -m core.tools.train --stage 1 --out runs/stage1f --init runs/st
     --balance 0.7 --from-start 0.5 --save-minutes 3 --threads $T --resume >> runs/stage1f.out 2>&1
 # The interaction module re-fitted once more (the default's is its state after 30 of the 34
 # minutes, step 2611) beside a new control branch.
-[ -f runs/stage2d_init.safetensors ] || $PY -m core.tools.export runs/stage2c/last.safetensors \
-    --generation-from runs/stage1f/last.safetensors --full --out runs/stage2d_init.safetensors
-taskset -c 1 $PY -m core.tools.train --stage 2 --out runs/stage2d --init runs/stage2d_init.safetensors \
-    --keep-interaction --steps ${STAGE2D_STEPS:-3000} --minutes ${STAGE2D_MINUTES:-34} --batch-size 16 \
-    --max-frames 200 --lr 5e-5 --warmup 50 --save-minutes 3 --threads $T --resume >> runs/stage2d.out 2>&1 &
-taskset -c 0 $PY -m core.tools.train --stage 3 --out runs/stage3c --init runs/stage1f/last.safetensors \
-    --steps ${STAGE3_STEPS:-2300} --minutes ${STAGE3_MINUTES:-30} --batch-size 16 --lr 2e-4 --warmup 100 \
-    --balance 0.5 --threads $T --resume >> runs/stage3c.out 2>&1 &
-wait
+refit stage1f stage2c stage2d stage3c
 $PY -m core.tools.export runs/stage2d/last.safetensors --control-from runs/stage3c/last.safetensors
