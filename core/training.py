@@ -188,7 +188,18 @@ class Trainer:
         save_checkpoint(self.out / "last", self.ema, self.normalizer, self.encoder.model_id, meta)
         tensors = training_state.model_tensors(self.model)
         tensors.update(training_state.adam_tensors(self.optim, self.params))
-        state = {"step": self.step, "elapsed": self.elapsed, "rng": self.rng.bit_generator.state, **meta}
+        # Every random stream a step draws from (batches; crops, captions and mirroring; diffusion
+        # steps, noise and dropout), so a resumed run goes on as if it had not stopped.
+        tensors["torch_rng"] = torch.get_rng_state()
+        if self.device.type == "cuda":
+            tensors["cuda_rng"] = torch.cuda.get_rng_state(self.device)
+        state = {
+            "step": self.step,
+            "elapsed": self.elapsed,
+            "rng": self.rng.bit_generator.state,
+            "data_rng": self.data.rng.bit_generator.state,
+            **meta,
+        }
         training_state.save_state(self._state_path(), tensors, state)
 
     def _load_state(self) -> None:
@@ -199,6 +210,13 @@ class Trainer:
         training_state.restore_adam(self.optim, self.params, tensors, state["step"], device=self.device)
         self.step, self.resumed_elapsed = state["step"], state["elapsed"]
         self.rng.bit_generator.state = state["rng"]
+        # States saved before these were kept, and the other processes of a multi-GPU run (only
+        # the first one saves), restart these streams.
+        if "data_rng" in state and not self.distributed:
+            self.data.rng.bit_generator.state = state["data_rng"]
+            torch.set_rng_state(tensors["torch_rng"])
+            if "cuda_rng" in tensors and self.device.type == "cuda":
+                torch.cuda.set_rng_state(tensors["cuda_rng"], self.device)
         print(f"resumed from step {self.step}", flush=True)
 
     # --- the loop ------------------------------------------------------------------------------

@@ -256,3 +256,17 @@ def test_a_diverging_run_stops_and_keeps_its_last_good_state(cache, tmp_path):
     assert train.main(argv) == 1
     assert (out / "last.train.safetensors").read_bytes() == before[0]
     assert (out / "last.safetensors").read_bytes() == before[1]
+
+
+def test_a_resumed_run_goes_on_exactly_as_one_that_never_stopped(cache, tmp_path):
+    def run(out, steps, resume=False):
+        argv = ["--stage", "1", "--cache", str(cache), "--out", str(out), "--steps", str(steps)]
+        argv += [*TINY, *FAST, "--amp", "off", "--schedule", "constant"]  # one rate whatever --steps
+        assert train.main([*argv, *(["--resume"] if resume else [])]) == 0
+        return training_state.model_state(training_state.load_state(out / "last.train.safetensors")[0])
+
+    straight = run(tmp_path / "straight", 6)
+    run(tmp_path / "stopped", 3)
+    resumed = run(tmp_path / "stopped", 6, resume=True)
+    # Batches, crops, captions, mirroring, diffusion steps and noise all continue where they were.
+    assert all(torch.equal(straight[k], resumed[k]) for k in straight)
