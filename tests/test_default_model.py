@@ -123,12 +123,10 @@ def test_walkers_side_by_side_keep_abreast_and_whole(generator):
 
 
 def test_a_later_walker_stays_with_the_first_past_the_length_of_a_trained_pair(generator):
-    # 8 s, longer than the 200-frame pairs of stage 2: sampled at once, the second walker
-    # sprinted off at 8 m/s after 6-7 s and ended 6 m ahead of the first.
-    r = body_check.scene_case(generator, SamplerSettings(seed=2), "circle of 2")
-    assert all(r["checks"].values()), r
-    for person in r["people"]:
-        assert person["max_pelvis_speed"] < 4.0 and person["largest_pelvis_step"] < 0.15
+    from core.integrity import body_report
+
+    # body_check's "circle of 2", seed 2: 8 s, longer than the 200-frame pairs of stage 2; sampled
+    # at once, the second walker sprinted off at 8 m/s after 6-7 s and ended 6 m ahead of the first.
     (a, b) = generator.generate(
         SceneRequest(
             [PersonSpec("a person walks in a circle", 240)] * 2,
@@ -136,6 +134,11 @@ def test_a_later_walker_stays_with_the_first_past_the_length_of_a_trained_pair(g
             SamplerSettings(seed=2),
         )
     )
+    for person in (a, b):
+        r = body_report(person.positions)
+        assert r.max_pelvis_speed <= body_check.MAX_PELVIS and r.max_joint_speed <= body_check.MAX_JOINT
+        assert abs(r.floor_gap) * 100 <= body_check.FLOOR_CM
+        assert r.max_pelvis_speed < 4.0 and r.largest_pelvis_step < 0.15
     assert np.linalg.norm(a.positions[-1, 0, [0, 2]] - b.positions[-1, 0, [0, 2]]) < 3.0
 
 
