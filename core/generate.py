@@ -510,20 +510,21 @@ class Generator:
         # The network's joints may stretch bones by a few millimetres from frame to frame; the
         # returned joints are their projection onto one rigid skeleton, exactly what a rig keys.
         rigid = motion.forward_kinematics(dec.rotations, dec.positions[:, 0], dec.offsets)
-        rotations = dec.rotations
-        if plant:  # feet held where the contacts say they are down; the legs re-solved to reach
-            planted = planting.plant_positions(rigid, dec.contacts)
+        rotations, contacts = dec.rotations, dec.contacts
+        if plant:  # feet held where they are down; the legs re-solved to reach
+            contacts = planting.contacts_with_kinematics(rigid, dec.contacts)
+            planted = planting.plant_positions(rigid, contacts)
             rotations = motion.inverse_kinematics(planted, dec.offsets)
             rigid = motion.forward_kinematics(rotations, dec.positions[:, 0], dec.offsets)
         # Rebuilt from its rotations, a body can bend its legs more than the network's joints did
         # and end above the floor; the floor is found once more on the body that is returned.
-        rigid[..., 1] -= floor.floor_offsets(rigid, dec.contacts)[:, None]
+        rigid[..., 1] -= floor.floor_offsets(rigid, contacts)[:, None]
         return PersonMotion(
             text=text,
             positions=rigid,
             rotations=rotations,
             root_translation=rigid[:, 0].copy(),  # the pelvis is the root joint
-            contacts=dec.contacts,
+            contacts=contacts,
             offsets=dec.offsets,
             fps=layout.FPS,
         )

@@ -1,19 +1,23 @@
-"""Foot planting: a generated foot that the contacts say is down is held still, and the leg is
-re-solved to reach it, so feet do not slide where the network lets them (most after a path pulled
-the body along).
+"""Foot planting: a generated foot that is down is held still, and the leg is re-solved to reach
+it, so feet do not slide where the network lets them (most after a path pulled the body along).
 
-Over every span where an ankle's contact channel is on (spans a flicker apart are one), the ankle
-is held at the span's mean ground position, eased in and out, and from one span straight into the
-next when they are close (no pop where one contact hands over to the next); the leg is re-solved
-by a two-bone IK in its own bend plane (hip fixed, bone lengths kept). Positions are model space
-[F, 22, 3], Y up.
+A foot is down where its contact channel says so or where it moves as a planted foot does by the
+data's own rule (``contacts_with_kinematics``: low and slow, as core.motion.foot_contacts labels
+the training clips): the network's channels miss most of the frames where a generated toe slides
+on the floor. Over every stance (the spans where the ankle or the toe is down; spans a flicker
+apart are one) the ankle is held while its contact is on, and the toe where the toe alone is down
+(the heel lifting or not yet down); where one hands over to the other the newly held joint stays
+where it was, so a roll from heel to toe does not jump. The foot moves rigidly with the held
+joint, eased in and out, and from one stance straight into the next when they are close (no pop
+where one contact hands over to the next); the leg is re-solved by a two-bone IK in its own bend
+plane (hip fixed, bone lengths kept). Positions are model space [F, 22, 3], Y up.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .motion import facing
+from .motion import facing, foot_contacts
 from .rotations import normalize
 from .skeleton import JOINT_INDEX as J
 
@@ -23,6 +27,7 @@ LEGS = (
 )
 # Contact channels follow core.skeleton.FOOT_JOINTS: left ankle, left toe, right ankle, right toe.
 ANKLE_CONTACT_CHANNELS = (0, 2)
+TOE_CONTACT_CHANNELS = (1, 3)
 PLANT_BLEND_FRAMES = 4
 PLANT_EASE_STEP = 0.03  # metres a frame an eased foot may move on top of its own motion
 PLANT_EASE_MAX = 15  # frames
@@ -76,18 +81,38 @@ def _ease_frames(offset: np.ndarray, blend: int) -> int:
     return int(np.clip(need, blend, PLANT_EASE_MAX))
 
 
-def plant_offsets(
-    spans, ground: np.ndarray, blend: int = PLANT_BLEND_FRAMES
-) -> tuple[np.ndarray, np.ndarray]:
-    """(ground offsets [F, 2], weights [F]) that move the foot onto each span's mean position.
+def hold_offsets(spans, ankle: np.ndarray, toe: np.ndarray, toe_held: np.ndarray) -> np.ndarray:
+    """Ground offsets [F, 2] that hold the foot still over each stance of ``spans``: the held joint
+    (the toe on the frames of ``toe_held``, else the ankle) at the mean ground position of the
+    stance's first hold, and each later hold's joint where it was on the frame before (the foot
+    rolls about it without a jump). ``ankle``, ``toe``: ground positions [F, 2]; 0 outside spans."""
+    offset = np.zeros_like(np.asarray(ankle, dtype=np.float64))
+    for first, last in spans:
+        start = first
+        while start <= last:
+            end = start
+            while end < last and toe_held[end + 1] == toe_held[start]:
+                end += 1
+            joint = toe if toe_held[start] else ankle
+            if start == first:
+                target = joint[start : end + 1].mean(axis=0)
+            else:
+                target = joint[start - 1] + offset[start - 1]
+            offset[start : end + 1] = target - joint[start : end + 1]
+            start = end + 1
+    return offset
 
-    Inside a span the offset holds the foot still; between two spans too close for an ease out
-    and an ease in, it eases from one span's offset to the next (one contact hands over to the
-    next without a jump); elsewhere it eases in and out (``_ease_frames``)."""
-    F = len(ground)
+
+def plant_offsets(spans, hold: np.ndarray, blend: int = PLANT_BLEND_FRAMES) -> tuple[np.ndarray, np.ndarray]:
+    """(ground offsets [F, 2], weights [F]): ``hold`` (``hold_offsets``) inside the spans, eased.
+
+    Between two spans too close for an ease out and an ease in, the offset eases from one span's
+    offset to the next (one contact hands over to the next without a jump); elsewhere it eases in
+    and out (``_ease_frames``)."""
+    F = len(hold)
     offset, weight = np.zeros((F, 2)), np.zeros(F)
     for first, last in spans:
-        offset[first : last + 1] = ground[first : last + 1].mean(axis=0) - ground[first : last + 1]
+        offset[first : last + 1] = hold[first : last + 1]
         weight[first : last + 1] = 1.0
     for k, (first, last) in enumerate(spans):
         n_in = _ease_frames(offset[first], blend)
@@ -109,6 +134,21 @@ def plant_offsets(
     return offset, weight
 
 
+def contacts_with_kinematics(positions: np.ndarray, contacts: np.ndarray) -> np.ndarray:
+    """Contacts [F, 4]: the network's, and on where a foot joint of ``positions`` (model space,
+    metres) is low and slow by the rule that labelled the training data (core.motion.foot_contacts)."""
+    contacts = np.asarray(contacts, dtype=np.float64)
+    F = len(positions)
+    moved = np.zeros((F, contacts.shape[1]))
+    if F > 1:
+        moved[: F - 1] = foot_contacts(np.asarray(positions, dtype=np.float64))
+        moved[F - 1] = moved[F - 2]
+    n = min(F, len(contacts))
+    out = moved.copy()
+    out[:n] = np.maximum(contacts[:n], moved[:n])
+    return out
+
+
 def plant_positions(
     positions: np.ndarray, contacts: np.ndarray, blend: int = PLANT_BLEND_FRAMES
 ) -> np.ndarray:
@@ -120,18 +160,28 @@ def plant_positions(
     if contacts.shape[0] < F:  # a contact track one frame short (features drop the last frame)
         contacts = np.concatenate([contacts, np.zeros((F - contacts.shape[0], contacts.shape[1]))])
     forward = facing(P)
-    for (hip, knee, ankle, toe), channel in zip(LEGS, ANKLE_CONTACT_CHANNELS, strict=True):
-        ground = P[:, ankle, [0, 2]]
+    for (hip, knee, ankle, toe), a_ch, t_ch in zip(
+        LEGS, ANKLE_CONTACT_CHANNELS, TOE_CONTACT_CHANNELS, strict=True
+    ):
+        heel_down = contacts[:, a_ch] > CONTACT_THRESHOLD
+        toe_down = contacts[:, t_ch] > CONTACT_THRESHOLD
+        toe_held = toe_down & ~heel_down
+        for t in range(1, F):  # a flicker merged into a stance keeps the joint held before it
+            if not (heel_down[t] or toe_down[t]):
+                toe_held[t] = toe_held[t - 1]
+        ground, toe_ground = P[:, ankle, [0, 2]], P[:, toe, [0, 2]]
+        held_ground = np.where(toe_held[:, None], toe_ground, ground)
         reach = np.median(
             np.linalg.norm(P[:, knee] - P[:, hip], axis=-1)
             + np.linalg.norm(P[:, ankle] - P[:, knee], axis=-1)
         )
         spans = [
             (first, last)
-            for first, last in contact_spans(contacts[:, channel] > CONTACT_THRESHOLD)
-            if _slide(ground[first : last + 1]) <= reach
+            for first, last in contact_spans(heel_down | toe_down)
+            if _slide(held_ground[first : last + 1]) <= reach
         ]
-        offset, weight = plant_offsets(spans, ground, blend)
+        hold = hold_offsets(spans, ground, toe_ground, toe_held)
+        offset, weight = plant_offsets(spans, hold, blend)
         correction = rate_limited(weight[:, None] * offset)
         frames = np.nonzero(np.abs(correction).sum(-1) > 0)[0]
         if frames.size == 0:
