@@ -115,6 +115,14 @@ class Trainer:
         self.ema = copy.deepcopy(self.model).eval()
         self.ema.requires_grad_(False)
         self.params = self.model.stage_parameters(args.stage)
+        if args.hold:  # modules that keep their values: e.g. an attention whose logits run away
+            held = {id(p) for n, p in self.model.named_parameters() if n.startswith(tuple(args.hold))}
+            if not held:
+                raise SystemExit(f"--hold {' '.join(args.hold)}: no parameter of the model is under them")
+            for p in self.params:
+                if id(p) in held:
+                    p.requires_grad_(False)
+            self.params = [p for p in self.params if id(p) not in held]
         # Only what trains changes; the EMA of frozen modules is their own value already.
         trainable = {id(p) for p in self.params}
         pairs = [
@@ -406,6 +414,13 @@ def parse_args(argv=None):
     p.add_argument("--weight-decay", type=float, default=2e-5)
     p.add_argument("--warmup", type=int, default=500)
     p.add_argument("--clip", type=float, default=0.5)
+    p.add_argument(
+        "--hold",
+        nargs="+",
+        metavar="MODULE",
+        help="parameters under these names keep their values (e.g. generation.blocks.3.condition_sa_block, "
+        "whose attention logits grow until a held-rate run diverges: docs/TRAINING.md)",
+    )
     p.add_argument("--ema", type=float, default=0.999)
     p.add_argument(
         "--real-fraction", type=float, default=0.5, help="stage 2: share of real (vs synthetic) pairs"
