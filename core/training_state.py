@@ -121,3 +121,45 @@ def load_state(path: Path) -> tuple[dict[str, torch.Tensor], dict] | None:
     if not path.with_suffix(".json").exists():
         return None
     return load_file(str(path)), json.loads(path.with_suffix(".json").read_text())
+
+
+@torch.no_grad()
+def attention_logits(denoiser, frames: int = 120, seed: int = 0) -> dict[str, float]:
+    """The largest |q·k|/√d of each attention of ``denoiser`` (a generation module) on unit noise
+    at four diffusion steps: the logits that grow while a run holds its rate, until its loss runs
+    away (docs/TRAINING.md, "The runaway's cause"; values in the thousands make that attention a
+    hard argmax)."""
+    from .model.blocks import MultiHeadAttention
+
+    largest: dict[str, float] = {}
+
+    def record(name):
+        def hook(module, args):
+            x = args[0]
+            B, N, D = x.shape
+            q, k = torch.nn.functional.linear(
+                x, module.in_proj_weight[: 2 * D], module.in_proj_bias[: 2 * D]
+            ).chunk(2, -1)
+            q, k = (a.view(B, N, module.heads, -1).transpose(1, 2) for a in (q, k))
+            logits = (q @ k.transpose(-1, -2)) * q.shape[-1] ** -0.5
+            largest[name] = max(largest.get(name, 0.0), float(logits.abs().amax()))
+
+        return hook
+
+    hooks = [
+        m.register_forward_pre_hook(record(name))
+        for name, m in denoiser.named_modules()
+        if isinstance(m, MultiHeadAttention)
+    ]
+    try:
+        g = torch.Generator().manual_seed(seed)
+        x = torch.randn(
+            4, frames, denoiser.motion_embed.in_features // denoiser.frames_per_token, generator=g
+        )
+        t = torch.tensor([50, 300, 600, 900])
+        text = torch.zeros(4, denoiser.text_embed.in_features)
+        denoiser(x, t, text, torch.ones(4, frames, dtype=torch.bool))
+    finally:
+        for h in hooks:
+            h.remove()
+    return {name.removesuffix(".attention"): round(v, 1) for name, v in largest.items()}

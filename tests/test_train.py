@@ -288,3 +288,25 @@ def test_held_modules_keep_their_values_while_the_rest_trains(cache, tmp_path):
     assert any(k.startswith("generation.blocks.0.") for k in set(after) - same)  # the rest trained
     with pytest.raises(SystemExit, match="no parameter of the model"):
         train.main([*base, "--out", str(tmp_path / "s1c"), "--hold", "generation.blocks.9"])
+
+
+def test_the_attention_logit_monitor_sees_one_attention_grow():
+    """``training_state.attention_logits``: queries and keys ten times larger in one attention give
+    that attention's logits a hundred times larger, and leave those before it alone."""
+    from core.model.config import ModelConfig
+    from core.model.denoiser import Denoiser
+
+    torch.manual_seed(0)
+    config = ModelConfig.small(frames_per_token=2)
+    den = Denoiser(config)
+    before = training_state.attention_logits(den, frames=40)
+    with torch.no_grad():
+        w = den.blocks[1].condition_sa_block.attention.in_proj_weight
+        w[: 2 * config.latent_dim] *= 10
+        den.blocks[1].condition_sa_block.attention.in_proj_bias.zero_()
+    after = training_state.attention_logits(den, frames=40)
+    assert set(after) == set(before) and len(after) == 2 * config.num_layers
+    grown = "blocks.1.condition_sa_block"
+    assert after[grown] > 50 * before[grown]
+    for k in ("blocks.0.sa_block", "blocks.0.condition_sa_block", "blocks.1.sa_block"):
+        assert after[k] == before[k]

@@ -1,5 +1,7 @@
 """One point of a training run's learning curve: one-person metrics of a checkpoint on the
-validation split (64 clips, 20 steps, one replication), appended as a JSON line to ``--log``.
+validation split (64 clips, 20 steps, one replication), and the largest attention logit of each of
+its attentions (``training_state.attention_logits``: the sign of a coming runaway), appended as a
+JSON line to ``--log``.
 
     python -m core.tools.learning_curve runs/stage1/last.safetensors --log runs/stage1/curve.jsonl
 
@@ -17,6 +19,7 @@ from pathlib import Path
 
 from ..eval import paper
 from ..model.checkpoint import load_checkpoint
+from ..training_state import attention_logits
 
 
 def main(argv=None) -> int:
@@ -32,7 +35,8 @@ def main(argv=None) -> int:
         ckpt = Path(tmp) / "ckpt.safetensors"
         shutil.copy(args.checkpoint, ckpt)
         shutil.copy(args.checkpoint.with_suffix(".json"), ckpt.with_suffix(".json"))
-        meta = load_checkpoint(ckpt).metadata
+        loaded = load_checkpoint(ckpt)
+        meta, logits = loaded.metadata, attention_logits(loaded.model.generation)
         evaluation = paper.parse_args([
             "--checkpoint", str(ckpt), "--split", "val", "--no-pairs", "--replications", "1",
             "--max-clips", str(args.clips), "--mm-prompts", "2", "--mm-repeats", "2",
@@ -46,6 +50,8 @@ def main(argv=None) -> int:
         "samples": (meta.get("steps") or 0) * (meta.get("batch_size") or 0),
         "train_minutes": round((meta.get("train_seconds") or 0) / 60, 1),
         **{k: gen[k] for k in ("top3@32", "fid", "mm_dist", "foot_skating", "diversity") if k in gen},
+        "largest_attention_logit": max(logits.values()),
+        "attention_logits": logits,
     }
     with open(args.log, "a") as f:
         f.write(json.dumps(point) + "\n")
