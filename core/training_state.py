@@ -151,6 +151,8 @@ def attention_logits(denoiser, frames: int = 120, seed: int = 0) -> dict[str, fl
         for name, m in denoiser.named_modules()
         if isinstance(m, MultiHeadAttention)
     ]
+    was_training = denoiser.training
+    denoiser.eval()  # no dropout: the same weights give the same figures
     try:
         g = torch.Generator().manual_seed(seed)
         x = torch.randn(
@@ -160,6 +162,7 @@ def attention_logits(denoiser, frames: int = 120, seed: int = 0) -> dict[str, fl
         text = torch.zeros(4, denoiser.text_embed.in_features)
         denoiser(x, t, text, torch.ones(4, frames, dtype=torch.bool))
     finally:
+        denoiser.train(was_training)
         for h in hooks:
             h.remove()
     return {name.removesuffix(".attention"): round(v, 1) for name, v in largest.items()}
