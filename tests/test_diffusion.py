@@ -239,3 +239,23 @@ def test_smoothed_guidance_ignores_frames_outside_the_mask():
 
     out = guided_denoiser(model, torch.ones(1, 4), 2.0, 3.0, mask=mask)(x, t)
     torch.testing.assert_close(out[:, :10], torch.zeros(1, 10, 2))
+
+
+def test_guidance_smoothing_averages_each_frames_valid_neighbours():
+    """smoothed_over_time: a Gaussian of σ frames cut at 3σ, over the frames of the mask only (a
+    padded frame and the clip's ends take no part), checked against the sums written out."""
+    from core.model.sampler import smoothed_over_time
+
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(2, 40, 5, generator=g)
+    mask = torch.ones(2, 40, dtype=torch.bool)
+    mask[1, 31:] = False
+    sigma, r = 2.0, 6
+    out = smoothed_over_time(x, sigma, mask)
+    for b in range(2):
+        for t in range(40):
+            s = [u for u in range(max(0, t - r), min(40, t + r + 1)) if mask[b, u]]
+            w = torch.tensor([math.exp(-0.5 * ((u - t) / sigma) ** 2) for u in s])
+            expected = (w[:, None] * x[b, s]).sum(0) / w.sum() if s else torch.zeros(5)
+            torch.testing.assert_close(out[b, t], expected, rtol=1e-5, atol=1e-6)
+    assert smoothed_over_time(x, 0.0, mask) is x

@@ -8,11 +8,11 @@ people: guidance wraps the model into such a callable, progress and cancel ride 
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 
 import torch
-import torch.nn.functional as F
 
 from .diffusion import Schedule
 
@@ -73,14 +73,22 @@ def smoothed_over_time(x: torch.Tensor, sigma: float, mask: torch.Tensor | None 
     neighbours only."""
     if sigma <= 0 or x.shape[1] < 2:
         return x
-    r = min(int(3 * sigma), x.shape[1] - 1)
-    kernel = torch.exp(-0.5 * (torch.arange(-r, r + 1, dtype=x.dtype, device=x.device) / sigma) ** 2)
     B, T, C = x.shape
     m = torch.ones(B, T, 1, dtype=x.dtype, device=x.device) if mask is None else mask[..., None].to(x)
-    both = torch.cat([x * m, m], dim=-1).transpose(1, 2).reshape(B * (C + 1), 1, T)
-    both = F.conv1d(both, kernel.view(1, 1, -1), padding=r)
-    both = both.reshape(B, C + 1, T).transpose(1, 2)
+    # One matmul with the banded kernel matrix: a conv1d over B·(C+1) one-channel rows costs
+    # several times as much on a CPU at these sizes, for the same sums.
+    both = _gaussian_band(T, float(sigma), x.dtype, x.device) @ torch.cat([x * m, m], dim=-1)
     return both[..., :C] / both[..., C:].clamp_min(1e-6)
+
+
+@functools.lru_cache(maxsize=16)
+def _gaussian_band(T: int, sigma: float, dtype: torch.dtype, device) -> torch.Tensor:
+    """[T, T] Gaussian weights of ``sigma`` frames, cut beyond 3σ frames (a sampler reuses one)."""
+    r = min(int(3 * sigma), T - 1)
+    k = torch.arange(T, dtype=torch.float64)
+    d = k[:, None] - k[None]
+    band = torch.exp(-0.5 * (d / sigma) ** 2) * (d.abs() <= r)
+    return band.to(dtype=dtype, device=device)
 
 
 def _guided(cond, uncond, scale: float, smoothing: float, mask) -> torch.Tensor:
