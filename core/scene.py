@@ -102,7 +102,7 @@ class SamplerSettings:
     # Positions made to agree with the predicted velocities on the last step (core.motion.reconcile):
     # no one-frame jumps where the network's tokens meet.
     reconcile: bool = True
-    plant_feet: bool = True  # feet held still while their contacts are on (core.planting)
+    plant_feet: bool = True  # feet held still while they are down (core.planting)
     # Everyone re-posed on the model's skeleton, the pelvis path and the ankles kept (core.proportions).
     keep_proportions: bool = True
 

@@ -7,7 +7,8 @@
 #   its own interaction module at a lower rate (--keep-interaction); after the last stage-1 run
 #   the interaction module is re-fitted to it and a new control branch trained, and export merges
 #   them into core/weights/freemotion_default; then the same after two more stage-1 runs at a held
-#   rate. Every stage resumes from its run folder: rerun
+#   rate, and once more after the second went on with more crops from the clip's start. Every
+#   stage resumes from its run folder: rerun
 #   this script after an interruption. The embedded model was trained on a 2-core CPU, one core
 #   per run (--threads 1); on a GPU drop --threads and raise the steps and the batch.
 #   STAGE1_INIT=core/weights/freemotion_default.safetensors continues stage 1 from the committed
@@ -72,7 +73,19 @@ taskset -c 1 $PY -m core.tools.train --stage 1 --out runs/stage1e --init runs/st
 taskset -c 1 $PY -m core.tools.train --stage 1 --out runs/stage1f --init runs/stage1e/last.safetensors \
     --steps ${STAGE1F_STEPS:-1991} --schedule constant --batch-size 32 --lr 4.5e-5 --warmup 100 \
     --balance 0.7 --from-start 0.5 --save-minutes 3 --threads $T --resume >> runs/stage1f.out 2>&1
-# The interaction module re-fitted once more (the default's is its state after 30 of the 34
-# minutes, step 2611) beside a new control branch.
+# The interaction module re-fitted once more (the previous default's is its state after 30 of the
+# 34 minutes, step 2611) beside a new control branch.
 refit stage1f stage2c stage2d stage3c
-$PY -m core.tools.export runs/stage2d/last.safetensors --control-from runs/stage3c/last.safetensors
+# The held-rate run went on to step 4966; a copy of its state went on to step 6766 with nine crops
+# in ten starting at the clip's first frame (the bows come out): the default's generation module,
+# with the interaction module re-fitted to it (3000 steps) and a new control branch (1855 steps in
+# its 30 minutes).
+taskset -c 1 $PY -m core.tools.train --stage 1 --out runs/stage1f --init runs/stage1e/last.safetensors \
+    --steps 4966 --schedule constant --batch-size 32 --lr 4.5e-5 --warmup 100 \
+    --balance 0.7 --from-start 0.5 --save-minutes 3 --threads $T --resume >> runs/stage1f.out 2>&1
+[ -d runs/stage1l ] || cp -r runs/stage1f runs/stage1l
+taskset -c 1 $PY -m core.tools.train --stage 1 --out runs/stage1l --init runs/stage1e/last.safetensors \
+    --steps 6766 --schedule constant --batch-size 32 --lr 4.5e-5 --warmup 100 \
+    --balance 0.7 --from-start 0.9 --save-minutes 3 --threads $T --resume >> runs/stage1l.out 2>&1
+refit stage1l stage2d stage2e stage3d
+$PY -m core.tools.export runs/stage2e/last.safetensors --control-from runs/stage3d/last.safetensors
