@@ -54,7 +54,7 @@ DEFAULT_NAME = "freemotion_default"
 MIN_FRAMES = int(MIN_SECONDS * layout.FPS)
 MAX_FRAMES = int(MAX_SECONDS * layout.FPS)
 MAX_NEXT_FRAMES = MAX_FRAMES - sequence.OVERLAP  # a next action's clip also holds the overlap
-PLACED_SPACING_ITERATIONS = 100  # pushes after a placement, as many as the last two guided steps
+PLACED_SPACING_ITERATIONS = 100  # pushes after sampling, as many as the last two guided steps
 FULL_PRECISION_BELOW = 1  # diffusion index under which the denoiser runs in float32: the final step
 
 
@@ -403,15 +403,15 @@ class Generator:
                     (feats,) = motion.recanonicalize(feats)
                 elif k >= placed_alone and spec.placement is not None and signal is None:  # a path wins
                     feats = self._place(feats, spec.placement, R_world, t_world)
-                    feats = self._kept_apart(feats, generated, s.min_distance)
                 elif generated and signal is None and approach.approaches(spec.text):
                     # "walks over to them": to the person generated just before (core.approach)
                     feats = approach.arrive(feats, generated[-1])
-                    feats = self._kept_apart(feats, generated, s.min_distance)
                 for i, action in enumerate(spec.then, 1):
                     feats = self._continue(
                         feats, action, generated, request, seed + 104729 * i, ground, on_step
                     )
+                if generated and ground is None:  # a drawn or given path is followed as it is
+                    feats = self._kept_apart(feats, generated, s.min_distance)
                 generated.append(feats)
         out = [
             self._to_world(f, spec.text, R_world, t_world, s.plant_feet)
@@ -475,9 +475,11 @@ class Generator:
         return np.concatenate([feats, motion.rigid(out, R.T, -R.T @ t)[sequence.OVERLAP :]])
 
     def _kept_apart(self, feats: np.ndarray, others: list[np.ndarray], distance: float) -> np.ndarray:
-        """Personal space once more after a placement moved the person: during sampling it was
-        kept where the model put the person, not where the person now stands. The same smooth,
-        whole-body push as in guidance; nothing changes where nobody is too close."""
+        """Personal space once more over the whole person: during sampling it was kept where the
+        model put the person (a placement or an approach moves it afterwards) and within one clip
+        at a time (a person in pieces or with actions after it: a salsa partner came within 3 cm
+        of the other in its second piece). The same smooth, whole-body push as in guidance;
+        nothing changes where nobody is too close."""
         spacing = Spacing.from_features(others, len(feats), distance)
         if spacing is None:
             return feats

@@ -106,11 +106,18 @@ def test_a_walker_walks_over_to_the_person_and_arrives_whole(generator):
 
 
 def test_salsa_partners_dance_together_whole(generator):
-    r = body_check.scene_case(generator, SamplerSettings(seed=0), "salsa")
-    assert all(r["checks"].values()), r  # 0.45-1.3 m apart on average, human speeds, on the floor
-    assert r["min_distance"] >= 0.3  # never inside each other
-    for person in r["people"]:
-        assert person["bone_deviation"] < 0.01 and person["max_pelvis_speed"] < 6.0
+    """body_check's 10 s salsa over four seeds: bodies whole and never inside each other in every
+    seed, and the typical pair (the median of the seeds' mean distances) within body_check's
+    0.45-1.3 m. One seed's mean distance is sampling noise around that (0.7-1.6 m over eight seeds
+    for one model; the real salsa pairs 0.73-1.16 m), so no single seed decides."""
+    cases = [body_check.scene_case(generator, SamplerSettings(seed=seed), "salsa") for seed in range(4)]
+    for r in cases:
+        assert all(ok for name, ok in r["checks"].items() if name != "distance"), r  # speeds, floor
+        assert r["min_distance"] >= 0.3  # never inside each other
+        for person in r["people"]:
+            assert person["bone_deviation"] < 0.01 and person["max_pelvis_speed"] < 6.0
+    low, high = body_check.SALSA
+    assert low <= np.median([r["mean_distance"] for r in cases]) <= high, cases
 
 
 def test_walkers_side_by_side_keep_abreast_and_whole(generator):
@@ -125,21 +132,26 @@ def test_walkers_side_by_side_keep_abreast_and_whole(generator):
 def test_a_later_walker_stays_with_the_first_past_the_length_of_a_trained_pair(generator):
     from core.integrity import body_report
 
-    # body_check's "circle of 2", seed 2: 8 s, longer than the 200-frame pairs of stage 2; sampled
-    # at once, the second walker sprinted off at 8 m/s after 6-7 s and ended 6 m ahead of the first.
-    (a, b) = generator.generate(
-        SceneRequest(
-            [PersonSpec("a person walks in a circle", 240)] * 2,
-            "2 people walk in a circle together",
-            SamplerSettings(seed=2),
+    # body_check's "circle of 2" at 8 s, longer than the 200-frame pairs of stage 2; sampled at
+    # once, the second walker of seed 2 sprinted off at 8 m/s after 6-7 s and ended 6 m ahead of
+    # the first. Every walker of seeds 0-3 at human speeds; the typical pair ends together (one
+    # seed's end distance varies by metres: 0.7-3.4 m over eight seeds).
+    ends = []
+    for seed in range(4):
+        (a, b) = generator.generate(
+            SceneRequest(
+                [PersonSpec("a person walks in a circle", 240)] * 2,
+                "2 people walk in a circle together",
+                SamplerSettings(seed=seed),
+            )
         )
-    )
-    for person in (a, b):
-        r = body_report(person.positions)
-        assert r.max_pelvis_speed <= body_check.MAX_PELVIS and r.max_joint_speed <= body_check.MAX_JOINT
-        assert abs(r.floor_gap) * 100 <= body_check.FLOOR_CM
-        assert r.max_pelvis_speed < 4.0 and r.largest_pelvis_step < 0.15
-    assert np.linalg.norm(a.positions[-1, 0, [0, 2]] - b.positions[-1, 0, [0, 2]]) < 3.0
+        for person in (a, b):
+            r = body_report(person.positions)
+            assert r.max_pelvis_speed <= body_check.MAX_PELVIS and r.max_joint_speed <= body_check.MAX_JOINT
+            assert abs(r.floor_gap) * 100 <= body_check.FLOOR_CM
+            assert r.max_pelvis_speed < 4.0 and r.largest_pelvis_step < 0.15
+        ends.append(float(np.linalg.norm(a.positions[-1, 0, [0, 2]] - b.positions[-1, 0, [0, 2]])))
+    assert np.median(ends) < 1.5, ends
 
 
 def test_a_crowd_of_32_keeps_apart_at_human_speeds(generator):

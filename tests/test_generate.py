@@ -203,6 +203,22 @@ def test_people_keep_their_personal_space(tiny_checkpoint):
     assert np.array_equal(free[0].positions, apart[0].positions)  # person 1 has no one to keep away from
 
 
+def test_personal_space_holds_over_every_piece_of_a_long_later_person(tiny_checkpoint):
+    """A later person longer than a trained pair is sampled in pieces: personal space holds over
+    all of them, seams included. (On the default model a salsa partner's second piece came within
+    3 cm of the other without the final push: tests/test_default_model.py.)"""
+    pelvis = lambda p: p.positions[:, 0, [0, 2]]  # noqa: E731
+    free = generate.generate_scene(
+        request(2, frames=240, min_distance=0.0, plant_feet=False), tiny_checkpoint
+    )
+    apart = generate.generate_scene(
+        request(2, frames=240, min_distance=3.0, plant_feet=False), tiny_checkpoint
+    )
+    gap = np.linalg.norm(pelvis(free[0]) - pelvis(free[1]), axis=-1)
+    assert gap[sequence.PAIR_FRAMES :].min() < 3.0  # else the test shows nothing
+    assert np.linalg.norm(pelvis(apart[0]) - pelvis(apart[1]), axis=-1).min() > 3.0 - 1e-3
+
+
 def test_a_checkpoint_of_another_architecture_is_refused(tmp_path, tiny_checkpoint):
     other = FreeMotion(ModelConfig.tiny(text_dim=384, latent_dim=64))
     norm = motion.Normalizer(np.zeros(262), np.ones(262))
