@@ -410,7 +410,10 @@ class Generator:
                     feats = self._continue(
                         feats, action, generated, request, seed + 104729 * i, ground, on_step
                     )
-                if generated and ground is None:  # a drawn or given path is followed as it is
+                steered = ground is not None and (
+                    s.explicit_control or (s.implicit_control and self.model.has_control_branch)
+                )
+                if generated and not steered:  # a path that is followed stays as it is
                     feats = self._kept_apart(feats, generated, s.min_distance)
                 generated.append(feats)
         out = [

@@ -288,7 +288,8 @@ def test_bounded_conditioning_still_keeps_everyone_apart(tiny_checkpoint, monkey
     monkeypatch.setattr(generate.Generator, "_sample_person", sample)
     monkeypatch.setattr(generate.Spacing, "from_features", staticmethod(spacing))
     generate.generate_scene(request(4, max_conditions=1), tiny_checkpoint)
-    assert read == [0, 1, 1, 1] and kept == [0, 1, 2, 3]
+    # Kept from everyone before, while sampled and once more over the whole person.
+    assert read == [0, 1, 1, 1] and kept == [0, 1, 1, 2, 2, 3, 3]
 
 
 def test_validate_runs_once_per_request(tiny_checkpoint, monkeypatch):
