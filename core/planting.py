@@ -152,8 +152,9 @@ def contacts_with_kinematics(positions: np.ndarray, contacts: np.ndarray) -> np.
 def plant_positions(
     positions: np.ndarray, contacts: np.ndarray, blend: int = PLANT_BLEND_FRAMES
 ) -> np.ndarray:
-    """Joint positions [F, 22, 3] (model space) with each ankle held still over its contact spans
-    and the leg re-solved by two-bone IK (hip fixed, bone lengths and bend plane kept)."""
+    """Joint positions [F, 22, 3] (model space) with each foot held still over its stances (the
+    ankle while its contact is on, else the toe) and the leg re-solved by two-bone IK (hip fixed,
+    bone lengths and bend plane kept)."""
     P = np.array(positions, dtype=np.float64, copy=True)
     F = P.shape[0]
     contacts = np.asarray(contacts, dtype=np.float64)[:F]
