@@ -372,6 +372,9 @@ def apply(context, plan: Plan, motions) -> str:
     use_nla = getattr(scene.freemotion, "use_nla", False)
     if getattr(scene.freemotion, "in_place", False):
         motions = [in_place(m) for m in motions]
+        # The feet were planted where the person travelled; without the travel they pass under
+        # the body as on a treadmill, and holding them on the rig would bend the legs instead.
+        plant = False
     # First what can fail without touching the file: the targets (still there?) and their solves.
     targets, channels, lifts = [], [], []
     for character, motion in zip(plan.characters, motions, strict=True):
