@@ -267,8 +267,6 @@ def mirror_features(features: np.ndarray) -> np.ndarray:
 # Consistency of positions and velocities
 
 RECONCILE_WEIGHT = 48.0  # velocity term against position term; measured on generated walks, dances, crowds
-# Frames (σ) above which a disagreement between velocities and positions is the velocities' bias.
-RECONCILE_DRIFT_SMOOTHING = 8.0
 
 
 def reconcile(features: np.ndarray, weight: float = RECONCILE_WEIGHT) -> np.ndarray:
@@ -280,12 +278,6 @@ def reconcile(features: np.ndarray, weight: float = RECONCILE_WEIGHT) -> np.ndar
     solves min Σ|p − p̂|² + weight·Σ|p(t+1) − p(t) − v̂(t)|², a tridiagonal system: slow motion
     follows the predicted positions, frame-to-frame steps follow the predicted velocities (a
     planted foot's are near zero). The velocity channels are then rewritten from the result.
-
-    Only the velocities' disagreement from frame to frame is trusted: its slow part (over more
-    than ``RECONCILE_DRIFT_SMOOTHING`` frames) is taken out first. The network's velocities can be
-    biased over many frames, and followed they drifted each joint its own way off the positions,
-    most at a clip's free end: legs stretched to 1.1 m and, re-posed on the skeleton, a salsa
-    dancer's pelvis sank 0.6 m in its last six frames (or in a dip mid-clip, to 0.21 m).
     """
     f = np.array(features, dtype=np.float64, copy=True)
     T = len(f)
@@ -293,7 +285,6 @@ def reconcile(features: np.ndarray, weight: float = RECONCILE_WEIGHT) -> np.ndar
         return f.astype(np.asarray(features).dtype)
     P = f[:, layout.POSITIONS]
     V = f[:-1, layout.VELOCITIES]
-    V = V - _blur(V - (P[1:] - P[:-1]), RECONCILE_DRIFT_SMOOTHING)
     diag = np.full(T, 1.0 + 2.0 * weight)
     diag[[0, -1]] = 1.0 + weight
     A = np.diag(diag) - weight * (np.eye(T, k=1) + np.eye(T, k=-1))
@@ -304,16 +295,6 @@ def reconcile(features: np.ndarray, weight: float = RECONCILE_WEIGHT) -> np.ndar
     f[:, layout.POSITIONS] = Q
     f[:-1, layout.VELOCITIES] = Q[1:] - Q[:-1]
     return f.astype(np.asarray(features).dtype)
-
-
-def _blur(x: np.ndarray, sigma: float) -> np.ndarray:
-    """``x`` [T, C] blurred over T by a Gaussian of ``sigma`` frames; near the ends each frame
-    averages the frames there are (no padding values: an alternating residual stays alternating)."""
-    r = min(int(3 * sigma), (len(x) - 1) // 2)  # a kernel no longer than the clip
-    kernel = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
-    weight = np.convolve(np.ones(len(x)), kernel, mode="same")
-    blurred = np.stack([np.convolve(x[:, c], kernel, mode="same") for c in range(x.shape[1])], -1)
-    return blurred / weight[:, None]
 
 
 # ---------------------------------------------------------------------------------------------

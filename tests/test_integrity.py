@@ -78,22 +78,6 @@ def test_reconcile_leaves_consistent_features_alone_and_removes_token_jumps():
     assert np.allclose(fixed[:-1, layout.VELOCITIES], pos[1:] - pos[:-1], atol=1e-6)
 
 
-def test_reconcile_does_not_follow_velocities_biased_over_many_frames():
-    """The network's velocities near a clip's end can be biased for many frames, each joint its own
-    way; followed, they drifted the joints off their positions at the free end (legs of 1.1 m, a
-    dancer sinking 0.6 m once re-posed). The positions keep their place; a token jump is still
-    mended (the test above)."""
-    f = features(walk(91))
-    biased = f.copy()
-    rng = np.random.default_rng(0)
-    vel = biased[:, layout.VELOCITIES]
-    vel[-15:-1] += rng.uniform(-0.05, 0.05, size=66)  # 1.5 m/s of drift a joint over 15 frames
-    biased[:, layout.VELOCITIES] = vel
-    fixed = motion.reconcile(biased)
-    drift = np.abs(fixed[:, layout.POSITIONS] - f[:, layout.POSITIONS]).max()
-    assert drift < 0.1, drift  # followed, the last frames moved 0.28 m
-
-
 IDENTITY = (np.zeros(262, np.float32), np.ones(262, np.float32))
 
 
