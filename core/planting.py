@@ -144,9 +144,8 @@ def contacts_with_kinematics(positions: np.ndarray, contacts: np.ndarray) -> np.
         moved[: F - 1] = foot_contacts(np.asarray(positions, dtype=np.float64))
         moved[F - 1] = moved[F - 2]
     n = min(F, len(contacts))
-    out = moved.copy()
-    out[:n] = np.maximum(contacts[:n], moved[:n])
-    return out
+    moved[:n] = np.maximum(contacts[:n], moved[:n])
+    return moved
 
 
 def plant_positions(
