@@ -21,10 +21,13 @@ FOOT_LIFT = 0.02  # metres a down foot's lowest joint may be above the floor (a 
 
 
 def smoothed(x: np.ndarray, sigma: float) -> np.ndarray:
-    """``x`` [F] blurred over frames by a Gaussian of ``sigma`` frames (the ends held)."""
+    """``x`` [F, ...] blurred over frames (its first axis) by a Gaussian of ``sigma`` frames (the
+    ends held)."""
+    x = np.asarray(x)
     r = int(3 * sigma)
     kernel = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
-    return np.convolve(np.pad(x, r, mode="edge"), kernel / kernel.sum(), mode="valid")
+    padded = np.pad(x, [(r, r)] + [(0, 0)] * (x.ndim - 1), mode="edge")
+    return sliding_window_view(padded, 2 * r + 1, axis=0) @ (kernel / kernel.sum())
 
 
 def floor_offsets(positions: np.ndarray, contacts: np.ndarray | None = None) -> np.ndarray:

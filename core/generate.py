@@ -188,6 +188,11 @@ def control_signal(ground: np.ndarray) -> ControlSignal | None:
     return ControlSignal(targets, torch.from_numpy(ok))
 
 
+def _last_frame_held(positions) -> np.ndarray:
+    positions = np.asarray(positions, dtype=np.float64)
+    return np.concatenate([positions, positions[-1:]])
+
+
 def _world(placement: Placement | None) -> tuple[np.ndarray, np.ndarray]:
     p = placement or Placement()
     return y_rotation(p.heading), np.array([p.x, 0.0, p.z])
@@ -340,7 +345,9 @@ class Generator:
         # Model-frame features of everyone so far, the conditions of later people: the given
         # people first, in the canonical frame of the first one's first frame (as the training
         # pairs hold their first person), else in person 1's frame placed by its placement.
-        given = [motion.features_from_positions(np.asarray(g, dtype=np.float64)) for g in request.given]
+        # Features lose a clip's last frame (its step to the next is unknown): a given person's is
+        # held once more so that every frame of it conditions and keeps others apart.
+        given = [motion.features_from_positions(_last_frame_held(g)) for g in request.given]
         if given:
             R, t = motion.canonical_transform(given[0])
             R_world, t_world = R.T, -R.T @ t

@@ -64,6 +64,13 @@ def max_pelvis_speed(positions: np.ndarray, fps: float = layout.FPS) -> float:
     return float(s.max()) if s.size else 0.0
 
 
+def max_pelvis_vertical_speed(positions: np.ndarray, fps: float = layout.FPS) -> float:
+    """Fastest rise or fall of the pelvis in m/s (over 0.1 s windows): a body that sinks to the
+    floor or pops up (real walks reach 1.3, salsa 1.9, other dances 2.8)."""
+    s = _speeds(np.asarray(positions)[:, 0, 1:2], fps)
+    return float(s.max()) if s.size else 0.0
+
+
 def max_joint_speed(positions: np.ndarray, fps: float = layout.FPS) -> float:
     """Fastest 3-D speed of any joint in m/s (over 0.1 s windows)."""
     s = _speeds(np.asarray(positions), fps)
@@ -114,6 +121,7 @@ class BodyReport:
     leg_length: float
     floor_gap: float
     max_pelvis_speed: float
+    max_pelvis_vertical_speed: float
     max_joint_speed: float
     largest_pelvis_step: float
     facing_error: float
@@ -129,6 +137,7 @@ def body_report(positions: np.ndarray, fps: float = layout.FPS) -> BodyReport:
         leg_length=leg_length(p),
         floor_gap=floor_gap(p),
         max_pelvis_speed=max_pelvis_speed(p, fps),
+        max_pelvis_vertical_speed=max_pelvis_vertical_speed(p, fps),
         max_joint_speed=max_joint_speed(p, fps),
         largest_pelvis_step=largest_step(p[:, 0]),
         facing_error=facing_error(p, fps),

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import layout
+from .floor import smoothed
 from .rotations import (
     frame_from_vectors,
     heading_of,
@@ -267,6 +268,9 @@ def mirror_features(features: np.ndarray) -> np.ndarray:
 # Consistency of positions and velocities
 
 RECONCILE_WEIGHT = 48.0  # velocity term against position term; measured on generated walks, dances, crowds
+# Frames (σ) over which a joint's velocities, against the pelvis's, disagreeing with its positions
+# is the velocities' bias rather than a step.
+RECONCILE_DRIFT_SMOOTHING = 3.0
 
 
 def reconcile(features: np.ndarray, weight: float = RECONCILE_WEIGHT) -> np.ndarray:
@@ -278,6 +282,13 @@ def reconcile(features: np.ndarray, weight: float = RECONCILE_WEIGHT) -> np.ndar
     solves min Σ|p − p̂|² + weight·Σ|p(t+1) − p(t) − v̂(t)|², a tridiagonal system: slow motion
     follows the predicted positions, frame-to-frame steps follow the predicted velocities (a
     planted foot's are near zero). The velocity channels are then rewritten from the result.
+
+    The velocities can be biased over many frames, each joint its own way; followed, a joint
+    drifts off its position by about √weight frames of its bias at a clip's free end (legs of
+    1.1 m, and re-posed on the skeleton a 10 s salsa dancer's pelvis sank 0.6 m in its last
+    frames). So each joint's slow disagreement relative to the pelvis's (over more than
+    ``RECONCILE_DRIFT_SMOOTHING`` frames) is taken out of its velocities first: the body keeps
+    its shape, and the pelvis, whose path the whole body follows, is reconciled as it was.
     """
     f = np.array(features, dtype=np.float64, copy=True)
     T = len(f)
@@ -285,6 +296,8 @@ def reconcile(features: np.ndarray, weight: float = RECONCILE_WEIGHT) -> np.ndar
         return f.astype(np.asarray(features).dtype)
     P = f[:, layout.POSITIONS]
     V = f[:-1, layout.VELOCITIES]
+    residual = (V - (P[1:] - P[:-1])).reshape(T - 1, -1, 3)
+    V = V - smoothed(residual - residual[:, :1], RECONCILE_DRIFT_SMOOTHING).reshape(T - 1, -1)
     diag = np.full(T, 1.0 + 2.0 * weight)
     diag[[0, -1]] = 1.0 + weight
     A = np.diag(diag) - weight * (np.eye(T, k=1) + np.eye(T, k=-1))

@@ -41,6 +41,7 @@ def test_a_rest_body_measures_as_the_skeleton():
     assert r.leg_length == pytest.approx(integrity.LEG_LENGTH)
     assert r.floor_gap == pytest.approx(0.0, abs=1e-9)
     assert r.max_pelvis_speed == pytest.approx(1.2, rel=1e-6)
+    assert r.max_pelvis_vertical_speed == pytest.approx(0.0, abs=1e-9)
     assert r.facing_error == pytest.approx(0.0, abs=1e-6)
 
 
@@ -52,6 +53,9 @@ def test_the_measures_see_a_giant_a_float_a_teleport_and_a_sideways_slide():
     jump = p.copy()
     jump[45:] += [1.0, 0, 0]
     assert integrity.largest_step(jump[:, 0]) > 1.0 and integrity.max_pelvis_speed(jump) > 6.0
+    sink = p.copy()
+    sink[-6:, :, 1] -= np.linspace(0.1, 0.6, 6)[:, None]  # the last 0.2 s to the floor
+    assert integrity.max_pelvis_speed(sink) < 1.3 and integrity.max_pelvis_vertical_speed(sink) > 2.5
     sideways = walk(heading=np.pi / 2)
     sideways = sideways - sideways[:, :1] + p[:, :1]  # body facing +X, travelling along +Z
     assert integrity.facing_error(sideways) == pytest.approx(90.0, abs=1e-3)
@@ -76,6 +80,32 @@ def test_reconcile_leaves_consistent_features_alone_and_removes_token_jumps():
     assert before > 0.1 and after < 0.4 * before
     pos = fixed[:, layout.POSITIONS]
     assert np.allclose(fixed[:-1, layout.VELOCITIES], pos[1:] - pos[:-1], atol=1e-6)
+    wrist = 3 * 21  # one limb's jumps, the rest of the body still: mended as well
+    jumpy = f.copy()
+    jumpy[:, layout.POSITIONS][:, wrist] += offset[:, wrist]
+    fixed = motion.reconcile(jumpy)
+    assert np.abs(np.diff(fixed[:, wrist])).max() < 0.6 * np.abs(np.diff(jumpy[:, wrist])).max()
+
+
+def test_reconcile_keeps_the_body_whole_under_velocities_biased_over_many_frames():
+    """The network's velocities near a clip's end can be biased for many frames, each joint its own
+    way; followed, they drifted the joints off their positions at the free end (legs of 1.1 m, a
+    dancer sinking 0.6 m once re-posed). Every joint keeps its place on the body (against the
+    pelvis); a token jump is still mended (the test above)."""
+    f = features(walk(91))
+    biased = f.copy()
+    rng = np.random.default_rng(0)
+    vel = biased[:, layout.VELOCITIES]
+    vel[-15:-1] += rng.uniform(-0.05, 0.05, size=66)  # 1.5 m/s of drift a joint over 15 frames
+    biased[:, layout.VELOCITIES] = vel
+    fixed = motion.reconcile(biased)
+
+    def on_body(x):
+        p = x[:, layout.POSITIONS].reshape(len(x), -1, 3)
+        return p - p[:, :1]
+
+    drift = np.abs(on_body(fixed) - on_body(f)).max()
+    assert drift < 0.1, drift  # followed, the last frames moved 0.29 m against the pelvis
 
 
 IDENTITY = (np.zeros(262, np.float32), np.ones(262, np.float32))

@@ -39,6 +39,7 @@ LEG_CM = 5.0  # leg length against the same prompt without a path
 FLOOR_CM = 5.0  # lowest joint above the floor on the median frame
 FACING_DEG = 30.0  # facing against the path's tangent while moving
 MAX_PELVIS = 6.0  # m/s, walking and dancing prompts, personal space on
+MAX_PELVIS_VERTICAL = 2.0  # m/s up or down (real walks reach 1.3, salsa 1.9): nobody sinks
 MAX_JOINT = 10.0  # m/s, any joint (real walks reach 3.8 on average, dances 7.8)
 SALSA = (0.45, 1.3)  # mean partner distance
 WALK_OVER_END = 1.5  # final distance to the person walked to
@@ -112,6 +113,7 @@ def path_case(gen: Generator, settings: SamplerSettings, frames: int, path: np.n
         floor=abs(body["floor_gap"]) * 100 <= FLOOR_CM,
         facing=not tangent > FACING_DEG,  # NaN (never moving) passes
         speed=body["max_pelvis_speed"] <= MAX_PELVIS,
+        vertical=body["max_pelvis_vertical_speed"] <= MAX_PELVIS_VERTICAL,
         joint=body["max_joint_speed"] <= MAX_JOINT,
     )
     return out
@@ -176,6 +178,7 @@ def scene_case(gen: Generator, settings: SamplerSettings, name: str) -> dict:
     bodies = [_body(p) for p in result]
     out["people"] = bodies
     checks["speed"] = all(b["max_pelvis_speed"] <= MAX_PELVIS for b in bodies)
+    checks["vertical"] = all(b["max_pelvis_vertical_speed"] <= MAX_PELVIS_VERTICAL for b in bodies)
     checks["joint"] = all(b["max_joint_speed"] <= MAX_JOINT for b in bodies)
     checks["floor"] = all(abs(b["floor_gap"]) * 100 <= FLOOR_CM for b in bodies)
     out["checks"] = _checks(**checks)
@@ -220,18 +223,20 @@ def report(result: dict) -> str:
         'Walking prompt for paths: "' + WALK + '". Bounds: pelvis on the path ≤ '
         f"{PATH_CM:g} cm; leg length within {LEG_CM:g} cm of the same prompt without a path; lowest "
         f"joint within {FLOOR_CM:g} cm of the floor (median frame); facing within {FACING_DEG:g}° of "
-        f"the path's tangent while moving; pelvis never faster than {MAX_PELVIS:g} m/s and no joint "
+        f"the path's tangent while moving; pelvis never faster than {MAX_PELVIS:g} m/s over the "
+        f"ground nor rising or falling faster than {MAX_PELVIS_VERTICAL:g} m/s, and no joint "
         f"faster than {MAX_JOINT:g} m/s (over 0.1 s); "
         f"salsa partners {SALSA[0]:g}-{SALSA[1]:g} m apart on average; a walk-over ends within "
         f"{WALK_OVER_END:g} m; side-by-side travels within {ABREAST_TRAVEL:g} m of each other and "
         f"never closer than {ABREAST_GAP:g} m; Start At within {START_CM:g} cm and {START_DEG:g}°.",
         "",
         "Per seed: figures of the feature, then per person bone-length deviation (cm), floor gap (cm),"
-        " fastest pelvis / joint (m/s), largest one-frame pelvis step (cm), facing against travel (°),"
+        " fastest pelvis over the ground / up or down / joint (m/s), largest one-frame pelvis step"
+        " (cm), facing against travel (°),"
         " foot skating ratio; failed checks in bold.",
         "",
-        "| case | seed | feature | people (bone cm, floor cm, pelvis m/s, joint m/s, step cm, facing °, "
-        "skating) | failed |",
+        "| case | seed | feature | people (bone cm, floor cm, pelvis m/s, vertical m/s, joint m/s, "
+        "step cm, facing °, skating) | failed |",
         "|---|---|---|---|---|",
     ]
     for name, runs in result["cases"].items():
@@ -251,7 +256,8 @@ def report(result: dict) -> str:
 def _body_cells(b: dict) -> str:
     return (
         f"{b['bone_deviation'] * 100:.1f}, {b['floor_gap'] * 100:.1f}, {b['max_pelvis_speed']:.1f}, "
-        f"{b['max_joint_speed']:.1f}, {b['largest_pelvis_step'] * 100:.0f}, "
+        f"{b['max_pelvis_vertical_speed']:.1f}, {b['max_joint_speed']:.1f}, "
+        f"{b['largest_pelvis_step'] * 100:.0f}, "
         f"{_fmt(b['facing_error'])}, {b['skating']:.2f}"
     )
 
