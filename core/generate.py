@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from . import abreast, approach, floor, layout, motion, planting, proportions, sequence
+from . import abreast, approach, floor, layout, motion, partners, planting, proportions, sequence
 from .conditioning import nearest_people, pelvis_ground
 from .model.checkpoint import Checkpoint, load_checkpoint
 from .model.control import (
@@ -240,10 +240,12 @@ class Generator:
         on_step,
         neighbours: list[np.ndarray] | None = None,
         prefix: np.ndarray | None = None,
+        reach: float = 0.0,
     ) -> np.ndarray:
         """``conditions`` are the people the interaction module reads; ``neighbours`` (default:
-        the same) the people personal space keeps this one away from; ``prefix`` (features) the
-        first frames the sample must keep (core.sequence)."""
+        the same) the people personal space keeps this one away from (and, with a ``reach``, near
+        the nearest of: core.partners); ``prefix`` (features) the first frames the sample must
+        keep (core.sequence)."""
         T = frames
         mask = torch.ones(1, T, dtype=torch.bool)
         kwargs = {"mask": mask, "cond": None, "cond_mask": None}
@@ -280,7 +282,7 @@ class Generator:
         noise = torch.randn(1, T, layout.FEATURE_DIM, generator=gen)
         steer = signal if settings.explicit_control else None
         others = conditions if neighbours is None else neighbours
-        spacing = Spacing.from_features(others, T, settings.min_distance)
+        spacing = Spacing.from_features(others, T, settings.min_distance, reach)
         guidance = None
         if steer is not None or spacing is not None:
             guidance = explicit_guidance(
@@ -421,7 +423,8 @@ class Generator:
                     s.explicit_control or (s.implicit_control and self.model.has_control_branch)
                 )
                 if generated and not steered:  # a path that is followed stays as it is
-                    feats = self._kept_apart(feats, generated, s.min_distance)
+                    reach = partners.reach(f"{spec.text} {request.interaction_text}")
+                    feats = self._kept_apart(feats, generated, s.min_distance, reach)
                 generated.append(feats)
         out = [
             self._to_world(f, spec.text, R_world, t_world, s.plant_feet)
@@ -442,6 +445,7 @@ class Generator:
         s = request.settings
         interaction = request.interaction_text
         flip = s.mirror_left_prompts and leads_with_left(f"{text} {interaction}")
+        reach = partners.reach(f"{text} {interaction}")
         if flip:
             text, interaction = mirror_text(text), mirror_text(interaction)
             conditions = [motion.mirror_features(c) for c in conditions]
@@ -450,7 +454,16 @@ class Generator:
             if signal is not None:
                 signal.targets = signal.targets * torch.tensor([-1.0, 1.0])
         feats = self._sample_person(
-            frames, self._text(text, interaction), conditions, s, seed, signal, on_step, neighbours, prefix
+            frames,
+            self._text(text, interaction),
+            conditions,
+            s,
+            seed,
+            signal,
+            on_step,
+            neighbours,
+            prefix,
+            reach,
         )
         return motion.mirror_features(feats) if flip else feats
 
@@ -484,13 +497,15 @@ class Generator:
         out = sequence.ease_in(out, move_pelvis=signal is None)
         return np.concatenate([feats, motion.rigid(out, R.T, -R.T @ t)[sequence.OVERLAP :]])
 
-    def _kept_apart(self, feats: np.ndarray, others: list[np.ndarray], distance: float) -> np.ndarray:
+    def _kept_apart(
+        self, feats: np.ndarray, others: list[np.ndarray], distance: float, reach: float = 0.0
+    ) -> np.ndarray:
         """Personal space once more over the whole person: during sampling it was kept where the
         model put the person (a placement or an approach moves it afterwards) and within one clip
         at a time (a person in pieces or with actions after it: a salsa partner came within 3 cm
         of the other in its second piece). The same smooth, whole-body push as in guidance;
         nothing changes where nobody is too close."""
-        spacing = Spacing.from_features(others, len(feats), distance)
+        spacing = Spacing.from_features(others, len(feats), distance, reach)
         if spacing is None:
             return feats
         mean = torch.as_tensor(self.normalizer.mean, dtype=torch.float32)

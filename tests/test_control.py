@@ -425,6 +425,45 @@ def test_spacing_pushes_only_where_people_are_too_close():
     assert Spacing.from_features([], T, distance=1.0) is None
 
 
+def test_reach_pulls_toward_the_nearest_person_only_where_everyone_is_out_of_reach():
+    from core.model.control import Spacing, pelvis_ground, spacing_step
+
+    T = 5
+    mean, std = torch.zeros(262), torch.ones(262)
+    x0 = torch.zeros(T, 262)  # the person's pelvis at the origin on every frame
+    near, far = np.zeros((T, 262)), np.zeros((T, 262))
+    near[:, 0] = [1.0, 3.0, 3.0, 0.7, 3.0]  # x of one other pelvis
+    far[:, 2] = [4.0, -4.0, 2.5, 4.0, 4.0]  # z of another
+    spacing = Spacing.from_features([near, far], T, distance=0.5, reach=1.5)
+    free = torch.tensor([True] * 4 + [False])
+    out = x0
+    for _ in range(80):
+        out = spacing_step(out, spacing, mean, std, 0.25, free)
+    p = pelvis_ground(out, mean, std)
+    gap = (p[None] - spacing.others).norm(dim=-1).min(0).values
+    # Within reach and apart already, or held: not moved (frame 0's step to frame 1 changes).
+    assert torch.equal(out[[0, 3, 4], :66], x0[[0, 3, 4], :66]) and torch.equal(out[3:], x0[3:])
+    assert (gap[1:3] < 1.5 + 1e-3).all() and (gap[1:3] > 1.5 - 0.05).all()  # pulled just into reach
+    assert p[1, 0] > 1.0 and abs(p[1, 1]) < 1e-4  # frame 1: toward the nearer person (x), not z
+    assert p[2, 1] > 0.9 and abs(p[2, 0]) < 1e-4  # frame 2: the other one is nearer
+    assert Spacing.from_features([near], T, distance=0.0, reach=1.5) is not None
+
+
+def test_people_who_are_together_are_told_by_their_words():
+    from core import partners
+
+    for text in (
+        "two people dance salsa together",
+        "a person dances salsa with their partner",
+        "they walk hand in hand",
+        "two friends hug",
+        "a couple holding hands",
+    ):
+        assert partners.reach(text) == partners.REACH, text
+    for text in ("a person walks forward", "two people fight", "a person walks over to them"):
+        assert partners.reach(text) == 0.0, text
+
+
 def test_sparse_way_points_bend_the_path_instead_of_pulling_single_frames():
     from core.model.control import ControlSignal, pelvis_ground, spread, translation_step
 

@@ -108,18 +108,15 @@ def test_a_walker_walks_over_to_the_person_and_arrives_whole(generator):
 def test_salsa_partners_dance_together_whole(generator):
     """body_check's 10 s salsa over eight seeds: bodies whole, nobody sinking (its pelvis's
     vertical bound: the lead of a model whose end velocities were followed sank 0.5-0.6 m in its
-    last frames, 2-4 m/s) and never inside each other in every seed, and the typical pair (the
-    median of the seeds' mean distances) within body_check's 0.45-1.3 m. One seed's mean distance
-    is sampling noise around that (0.8-1.8 m over eight seeds for one model; the real salsa pairs
-    0.73-1.16 m), so no single seed decides."""
+    last frames, 2-4 m/s), never inside each other, and every pair within body_check's 0.45-1.3 m
+    on average (the real pairs 0.73-1.16 m): partners stay within reach (core.partners; without
+    it 0.8-1.8 m, 5 of 12 seeds in bounds)."""
     cases = [body_check.scene_case(generator, SamplerSettings(seed=seed), "salsa") for seed in range(8)]
     for r in cases:
-        assert all(ok for name, ok in r["checks"].items() if name != "distance"), r  # speeds, floor, sinking
+        assert all(r["checks"].values()), r  # distance, speeds, floor, sinking
         assert r["min_distance"] >= 0.3  # never inside each other
         for person in r["people"]:
             assert person["bone_deviation"] < 0.01 and person["max_pelvis_speed"] < 6.0
-    low, high = body_check.SALSA
-    assert low <= np.median([r["mean_distance"] for r in cases]) <= high, cases
 
 
 def test_walkers_side_by_side_keep_abreast_and_whole(generator):

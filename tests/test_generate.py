@@ -281,9 +281,9 @@ def test_bounded_conditioning_still_keeps_everyone_apart(tiny_checkpoint, monkey
         read.append(len(conditions))
         return real_sample(self, spec, text, conditions, *args, **kwargs)
 
-    def spacing(people, frames, distance):
+    def spacing(people, frames, distance, reach=0.0):
         kept.append(len(people))
-        return real_spacing(people, frames, distance)
+        return real_spacing(people, frames, distance, reach)
 
     monkeypatch.setattr(generate.Generator, "_sample_person", sample)
     monkeypatch.setattr(generate.Spacing, "from_features", staticmethod(spacing))

@@ -158,17 +158,21 @@ def facing_step(
 
 @dataclass
 class Spacing:
-    """Keep a person's pelvis at least ``distance`` metres (on the ground) from other people's:
-    their pelvis paths ``others`` [P, T, 2] (x, z), ``valid`` [P, T] where they exist."""
+    """Keep a person's pelvis at least ``distance`` metres (on the ground) from other people's and,
+    with a ``reach`` above 0, at most ``reach`` from the nearest of them: their pelvis paths
+    ``others`` [P, T, 2] (x, z), ``valid`` [P, T] where they exist."""
 
     others: torch.Tensor
     valid: torch.Tensor
     distance: float
+    reach: float = 0.0
 
     @classmethod
-    def from_features(cls, people: list[np.ndarray], frames: int, distance: float) -> Spacing | None:
+    def from_features(
+        cls, people: list[np.ndarray], frames: int, distance: float, reach: float = 0.0
+    ) -> Spacing | None:
         """From other people's (denormalised) features [T_j, 262]; None when there is nothing to keep."""
-        if distance <= 0 or not people:
+        if (distance <= 0 and reach <= 0) or not people:
             return None
         others = torch.zeros(len(people), frames, 2)
         valid = torch.zeros(len(people), frames, dtype=torch.bool)
@@ -177,7 +181,7 @@ class Spacing:
             pelvis = np.asarray(feats[:n, layout.POSITIONS]).reshape(n, 22, 3)[:, 0, [0, 2]]
             others[j, :n] = torch.as_tensor(pelvis, dtype=torch.float32)
             valid[j, :n] = True
-        return cls(others, valid, float(distance))
+        return cls(others, valid, float(max(distance, 0.0)), float(max(reach, 0.0)))
 
 
 def bumps(frames: int, sigma: float) -> torch.Tensor:
@@ -201,20 +205,28 @@ def spacing_step(
     free: torch.Tensor,
     blur: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """One gradient step of 0.5·Σ max(0, d − ‖p − q_j‖)² over the other people q_j, moving the whole
-    body on the frames of ``free`` [T] only, the per-frame push spread over time by ``blur`` [T, T]
-    (``bumps``): a push is a slow drift, never a one-frame jump."""
+    """One gradient step of 0.5·Σ max(0, d − ‖p − q_j‖)² over the other people q_j (and, with a
+    reach, of 0.5·max(0, min_j ‖p − q_j‖ − reach)²), moving the whole body on the frames of
+    ``free`` [T] only, the per-frame push spread over time by ``blur`` [T, T] (``bumps``): a push
+    is a slow drift, never a one-frame jump."""
     v = pelvis_ground(x0, mean, std)[None] - spacing.others  # [P, T, 2]
     r = v.norm(dim=-1, keepdim=True)
     # Two pelvises on the same spot: push along x (any direction serves; this one is deterministic).
     direction = torch.where(r > 1e-6, v / r.clamp(min=1e-6), torch.tensor([1.0, 0.0]))
-    depth = (spacing.distance - r).clamp(min=0) * (spacing.valid & free[None])[..., None]  # [P, T, 1]
+    where = spacing.valid & free[None]  # [P, T]
+    depth = (spacing.distance - r).clamp(min=0) * where[..., None]  # [P, T, 1]
     push = (depth * direction).sum(0)
+    moved = (depth.squeeze(-1) > 0).any(0)
+    if spacing.reach > 0:  # toward the nearest other person, where all are out of reach
+        nearest = torch.where(where, r.squeeze(-1), torch.inf).argmin(0)  # [T]
+        frames = torch.arange(len(nearest))
+        gap = (r[nearest, frames] - spacing.reach).clamp(min=0) * where.any(0)[:, None]  # [T, 1]
+        push = push - gap * direction[nearest, frames]
+        moved = moved | (gap.squeeze(-1) > 0)
     if blur is not None:
         # Each pushed frame carries its neighbours along in a smooth bump; where many neighbouring
         # frames are pushed, their bumps are averaged rather than summed.
-        pushed = (depth.squeeze(-1) > 0).any(0).to(push.dtype)
-        push = (blur @ push) / (blur @ pushed).clamp(min=1.0)[:, None] * free[:, None]
+        push = (blur @ push) / (blur @ moved.to(push.dtype)).clamp(min=1.0)[:, None] * free[:, None]
     return shift_ground(x0, rate * push, mean, std)
 
 
