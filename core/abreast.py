@@ -49,7 +49,7 @@ def beside(leader: np.ndarray, index: int, frames: int) -> np.ndarray | None:
     if np.linalg.norm(path[-1] - path[0]) < MIN_TRAVEL:
         return None
     forward = motion.facing(motion.positions_from_features(leader))[:, [0, 2]]
-    forward = np.stack([smoothed(forward[:, 0], TURN_SMOOTHING), smoothed(forward[:, 1], TURN_SMOOTHING)], -1)
+    forward = smoothed(forward, TURN_SMOOTHING)
     forward /= np.linalg.norm(forward, axis=1, keepdims=True)
     left = np.stack([forward[:, 1], -forward[:, 0]], -1)  # +Y up: facing +Z, the left is +X
     out = np.full((frames, 2), np.nan)

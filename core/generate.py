@@ -257,7 +257,7 @@ class Generator:
                 cond[0, i, :n] = torch.from_numpy(self.normalizer.normalize(c[:n]).astype(np.float32))
                 cond_mask[0, i, :n] = True
             kwargs.update(cond=cond, cond_mask=cond_mask)
-        if signal is not None and settings.implicit_control and self.model.has_control_branch:
+        if signal is not None and self._reads_hints(settings):
             # The trained control branch reads the path as a hint on the joint's x and z (height free);
             # both halves of classifier-free guidance get it. Explicit guidance below may add to it.
             hint, hint_mask = hint_from_signal(signal, self.normalizer.mean, self.normalizer.std)
@@ -324,6 +324,10 @@ class Generator:
             return feats
         start = len(prefix) if prefix is not None else 0
         return proportions.onto_skeleton(feats, start)
+
+    def _reads_hints(self, settings: SamplerSettings) -> bool:
+        """Whether a path steers through the trained control branch (implicit control)."""
+        return settings.implicit_control and self.model.has_control_branch
 
     def _reconciled(self, x0: torch.Tensor) -> torch.Tensor:
         """core.motion.reconcile on a normalised batch [B, T, 262]."""
@@ -419,9 +423,7 @@ class Generator:
                     feats = self._continue(
                         feats, action, generated, request, seed + 104729 * i, ground, on_step
                     )
-                steered = ground is not None and (
-                    s.explicit_control or (s.implicit_control and self.model.has_control_branch)
-                )
+                steered = ground is not None and (s.explicit_control or self._reads_hints(s))
                 if generated and not steered:  # a path that is followed stays as it is
                     reach = partners.reach(f"{spec.text} {request.interaction_text}")
                     feats = self._kept_apart(feats, generated, s.min_distance, reach)

@@ -135,14 +135,7 @@ def attention_logits(denoiser, frames: int = 120, seed: int = 0) -> dict[str, fl
 
     def record(name):
         def hook(module, args):
-            x = args[0]
-            B, N, D = x.shape
-            q, k = torch.nn.functional.linear(
-                x, module.in_proj_weight[: 2 * D], module.in_proj_bias[: 2 * D]
-            ).chunk(2, -1)
-            q, k = (a.view(B, N, module.heads, -1).transpose(1, 2) for a in (q, k))
-            logits = (q @ k.transpose(-1, -2)) * q.shape[-1] ** -0.5
-            largest[name] = max(largest.get(name, 0.0), float(logits.abs().amax()))
+            largest[name] = max(largest.get(name, 0.0), float(module.logits(args[0]).abs().amax()))
 
         return hook
 

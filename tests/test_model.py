@@ -254,6 +254,20 @@ def test_attention_equals_torch_multihead_attention_with_a_zero_key(queries):
         assert torch.allclose(got, expected[:, :queries], atol=1e-6)
 
 
+def test_attention_logits_are_those_torch_multihead_attention_weighs_by():
+    from core.model.blocks import MultiHeadAttention
+
+    torch.manual_seed(0)
+    reference = torch.nn.MultiheadAttention(16, 4, batch_first=True, add_zero_attn=True).eval()
+    own = MultiHeadAttention(16, 4, dropout=0.0).eval()
+    own.load_state_dict(reference.state_dict())
+    x = torch.randn(2, 7, 16)
+    weights = reference(x, x, x, need_weights=True, average_attn_weights=False)[1]  # [B, H, N, N + 1]
+    logits = own.logits(x)
+    with_zero_key = torch.cat([logits, logits.new_zeros(2, 4, 7, 1)], dim=-1)
+    assert torch.allclose(with_zero_key.softmax(-1), weights, atol=1e-6)
+
+
 def test_the_last_interaction_block_skips_only_unused_work(config):
     """The features of the shortcut (target rows only in the last block) equal the full blocks'."""
     denoiser = randomized(Denoiser(config, output=False))

@@ -53,6 +53,24 @@ class MultiHeadAttention(nn.Module):
         nn.init.xavier_uniform_(self.in_proj_weight)  # torch's own initialisation of these weights
         nn.init.zeros_(self.out_proj.bias)
 
+    def _project(self, x: torch.Tensor, q_len: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Queries of the first ``q_len`` tokens, keys and values of all, each [B, H, n, D / H]."""
+        B, N, D = x.shape
+        H = self.heads
+        w, b = self.in_proj_weight, self.in_proj_bias
+        if q_len == N:
+            q, k, v = F.linear(x, w, b).view(B, N, 3, H, D // H).permute(2, 0, 3, 1, 4)
+            return q, k, v
+        q = F.linear(x[:, :q_len], w[:D], b[:D]).view(B, q_len, H, D // H).transpose(1, 2)
+        k, v = F.linear(x, w[D:], b[D:]).view(B, N, 2, H, D // H).permute(2, 0, 3, 1, 4)
+        return q, k, v
+
+    def logits(self, x: torch.Tensor) -> torch.Tensor:
+        """The attention's logits q·k/√d [B, H, N, N] over the tokens ``x`` [B, N, D] (the zero key's
+        are 0): what grows until a long run's loss runs away (core.training_state)."""
+        q, k, _ = self._project(x, x.shape[1])
+        return (q @ k.transpose(-1, -2)) * q.shape[-1] ** -0.5
+
     def forward(
         self, x: torch.Tensor, key_padding_mask: torch.Tensor | None = None, queries: int | None = None
     ) -> torch.Tensor:
@@ -61,12 +79,7 @@ class MultiHeadAttention(nn.Module):
         B, N, D = x.shape
         H = self.heads
         q_len = N if queries is None else queries
-        w, b = self.in_proj_weight, self.in_proj_bias
-        if q_len == N:
-            q, k, v = F.linear(x, w, b).view(B, N, 3, H, D // H).permute(2, 0, 3, 1, 4)
-        else:
-            q = F.linear(x[:, :q_len], w[:D], b[:D]).view(B, q_len, H, D // H).transpose(1, 2)
-            k, v = F.linear(x, w[D:], b[D:]).view(B, N, 2, H, D // H).permute(2, 0, 3, 1, 4)
+        q, k, v = self._project(x, q_len)
         zero = k.new_zeros(B, H, 1, D // H)  # the appended zero key and value (add_zero_attn)
         k, v = torch.cat([k, zero], dim=2), torch.cat([v, zero], dim=2)
         mask = None
