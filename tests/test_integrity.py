@@ -92,11 +92,11 @@ def test_reconcile_keeps_the_body_whole_under_velocities_biased_over_many_frames
     way; followed, they drifted the joints off their positions at the free end (legs of 1.1 m, a
     dancer sinking 0.6 m once re-posed). Every joint keeps its place on the body (against the
     pelvis); a token jump is still mended (the test above)."""
-    f = features(walk(91))
+    f = features(walk(121))
     biased = f.copy()
     rng = np.random.default_rng(0)
     vel = biased[:, layout.VELOCITIES]
-    vel[-15:-1] += rng.uniform(-0.05, 0.05, size=66)  # 1.5 m/s of drift a joint over 15 frames
+    vel[-40:-1] += rng.uniform(-0.02, 0.02, size=66)  # 0.6 m/s of drift a joint over 40 frames
     biased[:, layout.VELOCITIES] = vel
     fixed = motion.reconcile(biased)
 
@@ -105,7 +105,7 @@ def test_reconcile_keeps_the_body_whole_under_velocities_biased_over_many_frames
         return p - p[:, :1]
 
     drift = np.abs(on_body(fixed) - on_body(f)).max()
-    assert drift < 0.1, drift  # followed, the last frames moved 0.29 m against the pelvis
+    assert drift < 0.09, drift  # followed, the last frames moved 0.13 m against the pelvis
 
 
 IDENTITY = (np.zeros(262, np.float32), np.ones(262, np.float32))
