@@ -250,7 +250,8 @@ SAMPLER_SETTINGS = {
         dict(
             name="Personal Space",
             description=(
-                "Distance kept between characters' hips, so no one stands inside another; "
+                "Distance kept between characters' hips, so no one stands inside another (and "
+                "characters whose text says they are together stay within reach); "
                 "0 lets the model place them freely"
             ),
             default=SAMPLER_DEFAULTS.min_distance,

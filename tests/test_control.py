@@ -446,7 +446,7 @@ def test_reach_pulls_toward_the_nearest_person_only_where_everyone_is_out_of_rea
     assert (gap[1:3] < 1.5 + 1e-3).all() and (gap[1:3] > 1.5 - 0.05).all()  # pulled just into reach
     assert p[1, 0] > 1.0 and abs(p[1, 1]) < 1e-4  # frame 1: toward the nearer person (x), not z
     assert p[2, 1] > 0.9 and abs(p[2, 0]) < 1e-4  # frame 2: the other one is nearer
-    assert Spacing.from_features([near], T, distance=0.0, reach=1.5) is not None
+    assert Spacing.from_features([near], T, distance=0.0, reach=1.5) is None  # placed freely: no pull
 
 
 def test_people_who_are_together_are_told_by_their_words():

@@ -171,8 +171,9 @@ class Spacing:
     def from_features(
         cls, people: list[np.ndarray], frames: int, distance: float, reach: float = 0.0
     ) -> Spacing | None:
-        """From other people's (denormalised) features [T_j, 262]; None when there is nothing to keep."""
-        if (distance <= 0 and reach <= 0) or not people:
+        """From other people's (denormalised) features [T_j, 262]; None when there is nothing to keep
+        (a ``distance`` of 0 leaves people where the model puts them: no reach either)."""
+        if distance <= 0 or not people:
             return None
         others = torch.zeros(len(people), frames, 2)
         valid = torch.zeros(len(people), frames, dtype=torch.bool)
@@ -181,7 +182,7 @@ class Spacing:
             pelvis = np.asarray(feats[:n, layout.POSITIONS]).reshape(n, 22, 3)[:, 0, [0, 2]]
             others[j, :n] = torch.as_tensor(pelvis, dtype=torch.float32)
             valid[j, :n] = True
-        return cls(others, valid, float(max(distance, 0.0)), float(max(reach, 0.0)))
+        return cls(others, valid, float(distance), float(max(reach, 0.0)))
 
 
 def bumps(frames: int, sigma: float) -> torch.Tensor:
