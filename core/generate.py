@@ -395,6 +395,7 @@ class Generator:
                 chosen = nearest_people([pelvis_ground(f) for f in generated], anchor, s.max_conditions)
                 # With conditions, no longer at once than the interaction module was trained on.
                 first, *more = sequence.pieces(spec.frames) if chosen else [spec.frames]
+                near = spec.placement is None  # a placed person is not pulled off its place (core.partners)
                 if ground is not None:
                     signal = control_signal(ground[:first])
                 feats = self._sample_mirrored(
@@ -406,10 +407,11 @@ class Generator:
                     signal,
                     seed,
                     on_step,
+                    near=near,
                 )
                 for j, frames in enumerate(more, 1):
                     own, own_seed = Action(spec.text, frames), seed + 15485863 * j
-                    feats = self._continue(feats, own, generated, request, own_seed, ground, on_step)
+                    feats = self._continue(feats, own, generated, request, own_seed, ground, on_step, near)
                 if k == 0 and not given and signal is None:
                     # Person 1 starts exactly at its placement (the world origin of the scene) and
                     # later people read it in its canonical frame, as in the training pairs.
@@ -421,11 +423,11 @@ class Generator:
                     feats = approach.arrive(feats, generated[-1])
                 for i, action in enumerate(spec.then, 1):
                     feats = self._continue(
-                        feats, action, generated, request, seed + 104729 * i, ground, on_step
+                        feats, action, generated, request, seed + 104729 * i, ground, on_step, near
                     )
                 steered = ground is not None and (s.explicit_control or self._reads_hints(s))
                 if generated and not steered:  # a path that is followed stays as it is
-                    reach = partners.reach(f"{spec.text} {request.interaction_text}")
+                    reach = partners.reach(f"{spec.text} {request.interaction_text}") if near else 0.0
                     feats = self._kept_apart(feats, generated, s.min_distance, reach)
                 generated.append(feats)
         out = [
@@ -440,14 +442,15 @@ class Generator:
         return out
 
     def _sample_mirrored(
-        self, frames, text, request, conditions, neighbours, signal, seed, on_step, prefix=None
+        self, frames, text, request, conditions, neighbours, signal, seed, on_step, prefix=None, near=True
     ) -> np.ndarray:
         """One clip; a prompt that leads with "left" is sampled as the mirror image of the whole
-        request (prompt, conditions, path, prefix) and mirrored back (see leads_with_left)."""
+        request (prompt, conditions, path, prefix) and mirrored back (see leads_with_left). With
+        ``near``, a text that says its people are together keeps this one within reach."""
         s = request.settings
         interaction = request.interaction_text
         flip = s.mirror_left_prompts and leads_with_left(f"{text} {interaction}")
-        reach = partners.reach(f"{text} {interaction}")
+        reach = partners.reach(f"{text} {interaction}") if near else 0.0
         if flip:
             text, interaction = mirror_text(text), mirror_text(interaction)
             conditions = [motion.mirror_features(c) for c in conditions]
@@ -469,7 +472,7 @@ class Generator:
         )
         return motion.mirror_features(feats) if flip else feats
 
-    def _continue(self, feats, action, earlier, request, seed, ground, on_step) -> np.ndarray:
+    def _continue(self, feats, action, earlier, request, seed, ground, on_step, near=True) -> np.ndarray:
         """``feats`` followed by ``action``: a clip that starts with their last frames (held), in
         the canonical frame of its own first frame (core.sequence)."""
         lo, frames = len(feats) - sequence.OVERLAP, sequence.OVERLAP + action.frames
@@ -495,6 +498,7 @@ class Generator:
             seed,
             on_step,
             prefix=motion.rigid(prefix, R, t),
+            near=near,
         )
         out = sequence.ease_in(out, move_pelvis=signal is None)
         return np.concatenate([feats, motion.rigid(out, R.T, -R.T @ t)[sequence.OVERLAP :]])

@@ -447,3 +447,39 @@ def test_a_drawn_path_is_followed_past_the_seam_of_a_next_action(tiny_checkpoint
     # Easing into the next action used to carry the held clip's pelvis velocity on and leave the
     # path for every frame after the seam.
     assert err[:first].mean() < 0.02 and err[first:].mean() < 0.02
+
+
+def test_people_together_are_kept_within_reach_unless_placed(tiny_checkpoint, monkeypatch):
+    """core.partners: a person whose text says it is together with the others is pulled back
+    within reach of the nearest of them, the whole body at once; one with a placement stays where
+    it was put."""
+    from core import partners
+
+    gen = generate.Generator(tiny_checkpoint)
+    alone = generate.generate_scene(request(1), tiny_checkpoint)[0].positions
+    other = motion.features_from_positions(alone)
+    far = motion.features_from_positions(alone + [5.0, 0.0, 0.0])  # 5 m off, the same dance
+    near = gen._kept_apart(far, [other], 0.5, partners.REACH)
+
+    def pelvis(f):
+        return f[:, :3][:, [0, 2]]
+
+    def body(f):
+        p = f[:, :66].reshape(len(f), 22, 3)
+        return p - p[:, :1]
+
+    gap = np.linalg.norm(pelvis(near) - pelvis(other), axis=-1)
+    assert gap.max() < partners.REACH + 0.05 and gap.min() > 0.5 - 0.01
+    assert np.abs(body(near) - body(far)).max() < 1e-4  # moved whole, not bent
+    assert np.array_equal(gen._kept_apart(far, [other], 0.5, 0.0), far)  # no reach: 5 m is fine
+
+    placed = SceneRequest(
+        [PersonSpec("a person dances with their partner", 30, placement=Placement(-3.0, 0.0, 0.0))],
+        "",
+        SamplerSettings(3),
+        [alone],
+    )
+    put = generate.generate_scene(placed, tiny_checkpoint)[0].positions
+    monkeypatch.setattr(partners, "REACH", 0.0)
+    assert np.linalg.norm(put[0, 0, [0, 2]] - alone[0, 0, [0, 2]]) > 2.0  # out of reach where put
+    assert np.array_equal(put, generate.generate_scene(placed, tiny_checkpoint)[0].positions)
