@@ -172,6 +172,8 @@ class Trainer:
             }
             config = getattr(ModelConfig, a.size)(**{k: v for k, v in overrides.items() if v})
             model = FreeMotion(config)
+        if a.contact_weight is not None:
+            model.config.loss_weights["contact"] = a.contact_weight
         model.set_stage(a.stage)
         return model.to(self.device).train()
 
@@ -424,6 +426,11 @@ def parse_args(argv=None):
     p.add_argument("--ema", type=float, default=0.999)
     p.add_argument(
         "--real-fraction", type=float, default=0.5, help="stage 2: share of real (vs synthetic) pairs"
+    )
+    p.add_argument(
+        "--contact-weight",
+        type=float,
+        help="weight of the planted-foot loss (foot speed where the data's foot is down; default 0)",
     )
     p.add_argument(
         "--hint-weight",

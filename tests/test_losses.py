@@ -39,6 +39,7 @@ def person(offset=(0.0, 0.0, 0.0), heading=0.0, speed=0.1, lift=0.0) -> torch.Te
     frames = torch.arange(T, dtype=torch.float32)[:, None, None] * torch.tensor([speed, 0.0, 0.0])
     feats = torch.randn(T, 262, generator=torch.Generator().manual_seed(3))
     feats[:, :66] = (pose + frames).reshape(T, 66)
+    feats[:, 258:262] = float(speed == 0 and lift == 0)  # the data's contacts: down where still and low
     return ((feats - torch.as_tensor(STATS.mean)) / torch.as_tensor(STATS.std))[None]
 
 
@@ -66,7 +67,7 @@ def test_joints_denormalise_positions():
 def test_all_terms_vanish_when_the_prediction_is_the_truth(pair):
     gt, cond = pair
     losses = all_losses(gt.clone(), gt, cond)
-    assert set(losses) == {"simple", "vel", "bone", "foot", "dm", "ja", "ro"}
+    assert set(losses) == {"simple", "vel", "bone", "foot", "contact", "dm", "ja", "ro"}
     for name, value in losses.items():
         assert value.item() == pytest.approx(0.0, abs=1e-9), name
 
@@ -91,6 +92,17 @@ def test_foot_contact_penalises_planted_feet_that_slide(pair):
     assert all_losses(sliding, gt, cond)["foot"].item() > 0
     assert all_losses(person(speed=0.01, lift=0.3), gt, cond)["foot"].item() == 0  # in the air
     assert all_losses(person(speed=0.0), gt, cond)["foot"].item() == 0  # planted and still
+
+
+def test_planted_foot_loss_sees_the_slides_the_predictions_own_contacts_miss():
+    standing = person(speed=0.0)  # the data: feet down, still
+    cond = person(offset=(0.0, 0.0, 0.6), heading=math.pi)[:, None]
+    sliding = person(speed=0.05)  # 5 cm a frame: too fast for the prediction's own contact rule
+    losses = all_losses(sliding, standing, cond)
+    assert losses["foot"].item() == 0  # InterGen's term counts it as a step
+    assert losses["contact"].item() == pytest.approx(4 * 0.05**2, rel=1e-4)  # four feet sliding
+    assert all_losses(standing.clone(), standing, cond)["contact"].item() == 0
+    assert all_losses(sliding, person(speed=0.1), cond)["contact"].item() == 0  # the data steps too
 
 
 def test_joint_affinity_pulls_touching_joints_together():

@@ -22,6 +22,10 @@ DEFAULT_LOSS_WEIGHTS = {
     # Stage 3 only: squared error of the prediction on the hinted coordinates (normalised), at every
     # timestep. 0 is OmniControl's recipe (the hint is learnt through the plain losses alone).
     "hint": 0.0,
+    # Predicted foot speed where the data's foot is down (its contact channels): the planted-foot
+    # loss of MDM (Tevet et al. 2023) rather than InterGen's, which counts only feet the prediction
+    # already holds still and so never sees a slide. 0 is the paper's recipe.
+    "contact": 0.0,
 }
 
 # Fields that change the shapes of the weights (a checkpoint cannot be loaded into another value).

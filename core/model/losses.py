@@ -16,7 +16,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from ..layout import NUM_JOINTS, POSITIONS
+from ..layout import CONTACTS, NUM_JOINTS, POSITIONS
 from ..skeleton import BONES, FOOT_HEIGHT_THRESHOLDS, FOOT_JOINTS, FOOT_VELOCITY_THRESHOLD
 
 EPS = 1e-7
@@ -76,6 +76,18 @@ def foot_contact_loss(pj, mask, weight):
     return mix_reduce(per_frame, pair_mask(mask), weight)
 
 
+def planted_foot_loss(pj, gt, mask, weight, normalizer):
+    """Predicted foot speed (squared, metres a frame) where the data says the foot is down: the
+    contact channels of ``gt`` (normalised) in ``FOOT_JOINTS`` order."""
+    mean = torch.as_tensor(normalizer.mean, dtype=gt.dtype, device=gt.device)[CONTACTS]
+    std = torch.as_tensor(normalizer.std, dtype=gt.dtype, device=gt.device)[CONTACTS]
+    down = ((gt[:, :-1, CONTACTS] * std + mean) > 0.5).to(pj.dtype)  # [B, T-1, 4]
+    feet = list(FOOT_JOINTS)
+    vel = pj[:, 1:, feet] - pj[:, :-1, feet]
+    per_frame = ((vel**2).sum(-1) * down).sum(-1)
+    return mix_reduce(per_frame, pair_mask(mask), weight)
+
+
 def target_losses(pred, gt, mask, weight, normalizer) -> dict[str, torch.Tensor]:
     """simple, vel, bone, foot for the target person. pred, gt [B,T,262] normalised; mask [B,T] bool;
     weight [B] (1 where t <= t_bar)."""
@@ -85,6 +97,7 @@ def target_losses(pred, gt, mask, weight, normalizer) -> dict[str, torch.Tensor]
         "vel": velocity_loss(pj, gj, mask, weight),
         "bone": bone_length_loss(pj, gj, mask, weight),
         "foot": foot_contact_loss(pj, mask, weight),
+        "contact": planted_foot_loss(pj, gt, mask, weight, normalizer),
     }
 
 
