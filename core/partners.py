@@ -19,12 +19,14 @@ _TOGETHER = re.compile(
     r"|embrac(?:e|es|ing))\b",
     re.IGNORECASE,
 )
+# "claps their hands together", "jumps with feet together": one person's body, not people.
+_BODY_TOGETHER = re.compile(r"\b(?:hands|palms|feet|legs|knees|arms|heels)\s+together\b", re.IGNORECASE)
 
 
 def together(text: str) -> bool:
     """Whether a text says its people are together ("two people dance salsa together", "a person
-    dances with their partner", "they walk hand in hand")."""
-    return bool(_TOGETHER.search(text))
+    dances with their partner", "they walk hand in hand"; not "claps their hands together")."""
+    return bool(_TOGETHER.search(_BODY_TOGETHER.sub(" ", text)))
 
 
 def reach(text: str) -> float:

@@ -460,7 +460,13 @@ def test_people_who_are_together_are_told_by_their_words():
         "a couple holding hands",
     ):
         assert partners.reach(text) == partners.REACH, text
-    for text in ("a person walks forward", "two people fight", "a person walks over to them"):
+    for text in (
+        "a person walks forward",
+        "two people fight",
+        "a person walks over to them",
+        "a person claps their hands together",
+        "someone jumps with both feet together",
+    ):
         assert partners.reach(text) == 0.0, text
 
 
