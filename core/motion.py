@@ -270,7 +270,7 @@ def mirror_features(features: np.ndarray) -> np.ndarray:
 RECONCILE_WEIGHT = 48.0  # velocity term against position term; measured on generated walks, dances, crowds
 # Frames (σ) over which a joint's velocities, against the pelvis's, disagreeing with its positions
 # is the velocities' bias rather than a step.
-RECONCILE_DRIFT_SMOOTHING = 12.0
+RECONCILE_DRIFT_SMOOTHING = 8.0
 
 
 def reconcile(features: np.ndarray, weight: float = RECONCILE_WEIGHT) -> np.ndarray:

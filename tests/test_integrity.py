@@ -105,7 +105,7 @@ def test_reconcile_keeps_the_body_whole_under_velocities_biased_over_many_frames
         return p - p[:, :1]
 
     drift = np.abs(on_body(fixed) - on_body(f)).max()
-    assert drift < 0.09, drift  # followed, the last frames moved 0.13 m against the pelvis
+    assert drift < 0.08, drift  # followed, the last frames moved 0.13 m against the pelvis
 
 
 IDENTITY = (np.zeros(262, np.float32), np.ones(262, np.float32))
