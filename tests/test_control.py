@@ -268,7 +268,7 @@ def test_a_few_stage_three_steps_teach_the_branch_to_meet_the_hint():
     before = high_noise_hint_error(model, batch, stats)  # = the model without a hint
 
     terms = train(model, batch, stats, stage=3, steps=80, lr=1e-2)
-    assert set(terms) == {"simple", "vel", "bone", "foot", "hint", "hint_m"}
+    assert set(terms) == {"simple", "vel", "bone", "foot", "contact", "hint", "hint_m"}
     after = high_noise_hint_error(model, batch, stats)
     without = high_noise_hint_error(model, batch, stats, use_hint=False)
     assert after < 0.8 * before  # the hinted prediction moved toward the hint

@@ -184,7 +184,7 @@ def test_training_loss(stage):
     model.train()
     total, terms = model.training_loss(batch, stage, Stats(), generator=torch.Generator().manual_seed(0))
     again, _ = model.training_loss(batch, stage, Stats(), generator=torch.Generator().manual_seed(0))
-    expected = {"simple", "vel", "bone", "foot"} | ({"dm", "ja", "ro"} if stage == 2 else set())
+    expected = {"simple", "vel", "bone", "foot", "contact"} | ({"dm", "ja", "ro"} if stage == 2 else set())
     assert set(terms) == expected
     assert torch.isfinite(total) and total.item() > 0
     weights = model.config.loss_weights
