@@ -67,7 +67,7 @@ def test_joints_denormalise_positions():
 def test_all_terms_vanish_when_the_prediction_is_the_truth(pair):
     gt, cond = pair
     losses = all_losses(gt.clone(), gt, cond)
-    assert set(losses) == {"simple", "vel", "bone", "foot", "contact", "dm", "ja", "ro"}
+    assert set(losses) == {"simple", "vel", "bone", "foot", "dm", "ja", "ro"}
     for name, value in losses.items():
         assert value.item() == pytest.approx(0.0, abs=1e-9), name
 
@@ -95,14 +95,21 @@ def test_foot_contact_penalises_planted_feet_that_slide(pair):
 
 
 def test_planted_foot_loss_sees_the_slides_the_predictions_own_contacts_miss():
+    from core.model.losses import planted_foot_loss
+
     standing = person(speed=0.0)  # the data: feet down, still
     cond = person(offset=(0.0, 0.0, 0.6), heading=math.pi)[:, None]
     sliding = person(speed=0.05)  # 5 cm a frame: too fast for the prediction's own contact rule
-    losses = all_losses(sliding, standing, cond)
-    assert losses["foot"].item() == 0  # InterGen's term counts it as a step
-    assert losses["contact"].item() == pytest.approx(4 * 0.05**2, rel=1e-4)  # four feet sliding
-    assert all_losses(standing.clone(), standing, cond)["contact"].item() == 0
-    assert all_losses(sliding, person(speed=0.1), cond)["contact"].item() == 0  # the data steps too
+    mask = torch.ones(1, T, dtype=torch.bool)
+
+    def planted(pred, gt, weight=ALL):
+        return planted_foot_loss(pred, gt, mask, weight, STATS).item()
+
+    assert all_losses(sliding, standing, cond)["foot"].item() == 0  # InterGen's term: a step
+    assert planted(sliding, standing) == pytest.approx(4 * 0.05**2, rel=1e-4)  # four feet sliding
+    assert planted(sliding, standing, ~ALL) == 0  # a sample of much noise does not count
+    assert planted(standing.clone(), standing) == 0
+    assert planted(sliding, person(speed=0.1)) == 0  # the data steps too
 
 
 def test_joint_affinity_pulls_touching_joints_together():

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import torch
 
 from .implicit import drop_hints, hint_error, hint_from_motion, hint_loss
-from .losses import interaction_losses, target_losses
+from .losses import PLANTED_T_MAX, interaction_losses, planted_foot_loss, target_losses
 
 
 @dataclass(frozen=True)
@@ -96,6 +96,7 @@ def training_loss(model, schedule: Schedule, batch: dict, stage: int, normalizer
     with torch.autocast(x0.device.type, enabled=False):
         weight = t <= config.t_bar
         terms = target_losses(pred, x0, mask, weight, normalizer)
+        terms["contact"] = planted_foot_loss(pred, x0, mask, t <= PLANTED_T_MAX, normalizer)
         if stage == 2:
             terms.update(interaction_losses(pred, x0, cond, mask, cond_mask, weight, normalizer))
         if stage == 3:

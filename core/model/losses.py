@@ -20,6 +20,10 @@ from ..layout import CONTACTS, NUM_JOINTS, POSITIONS
 from ..skeleton import BONES, FOOT_HEIGHT_THRESHOLDS, FOOT_JOINTS, FOOT_VELOCITY_THRESHOLD
 
 EPS = 1e-7
+# The planted-foot loss counts only samples of at most this many diffusion steps of noise: weighted
+# 50 over every t <= t_bar, where the prediction is a blur whose feet cannot be still, it stayed at
+# its first value and doubled validation FID (64 -> 150 in 3000 steps).
+PLANTED_T_MAX = 200
 DM_THRESHOLD = 1.0  # metres: distance-map pairs counted where the prediction is this close
 JA_THRESHOLD = 0.1  # metres: joint pairs in contact in the ground truth
 LEFT_HIP, RIGHT_HIP = 1, 2
@@ -76,9 +80,11 @@ def foot_contact_loss(pj, mask, weight):
     return mix_reduce(per_frame, pair_mask(mask), weight)
 
 
-def planted_foot_loss(pj, gt, mask, weight, normalizer):
+def planted_foot_loss(pred, gt, mask, weight, normalizer):
     """Predicted foot speed (squared, metres a frame) where the data says the foot is down: the
-    contact channels of ``gt`` (normalised) in ``FOOT_JOINTS`` order."""
+    contact channels of ``gt`` (normalised) in ``FOOT_JOINTS`` order. ``weight`` [B] says which
+    samples count: those of little noise (``PLANTED_T_MAX``), where the prediction is sharp."""
+    pj = joints(pred, normalizer)
     mean = torch.as_tensor(normalizer.mean, dtype=gt.dtype, device=gt.device)[CONTACTS]
     std = torch.as_tensor(normalizer.std, dtype=gt.dtype, device=gt.device)[CONTACTS]
     down = ((gt[:, :-1, CONTACTS] * std + mean) > 0.5).to(pj.dtype)  # [B, T-1, 4]
@@ -97,7 +103,6 @@ def target_losses(pred, gt, mask, weight, normalizer) -> dict[str, torch.Tensor]
         "vel": velocity_loss(pj, gj, mask, weight),
         "bone": bone_length_loss(pj, gj, mask, weight),
         "foot": foot_contact_loss(pj, mask, weight),
-        "contact": planted_foot_loss(pj, gt, mask, weight, normalizer),
     }
 
 
