@@ -19,14 +19,20 @@ _TOGETHER = re.compile(
     r"|embrac(?:e|es|ing))\b",
     re.IGNORECASE,
 )
-# "claps their hands together", "jumps with feet together": one person's body, not people.
-_BODY_TOGETHER = re.compile(r"\b(?:hands|palms|feet|legs|knees|arms|heels)\s+together\b", re.IGNORECASE)
+# "claps their hands together", "jumps with feet together": one person's body, not people; and
+# "dances without a partner", "alone".
+_NOT_TOGETHER = re.compile(
+    r"\b(?:(?:hands|palms|feet|legs|knees|arms|heels)\s+together"
+    r"|without\s+(?:a|an|any|their|his|her|the)?\s*partners?)\b",
+    re.IGNORECASE,
+)
 
 
 def together(text: str) -> bool:
     """Whether a text says its people are together ("two people dance salsa together", "a person
-    dances with their partner", "they walk hand in hand"; not "claps their hands together")."""
-    return bool(_TOGETHER.search(_BODY_TOGETHER.sub(" ", text)))
+    dances with their partner", "they walk hand in hand"; not "claps their hands together" nor
+    "dances without a partner")."""
+    return bool(_TOGETHER.search(_NOT_TOGETHER.sub(" ", text)))
 
 
 def reach(text: str) -> float:

@@ -466,6 +466,7 @@ def test_people_who_are_together_are_told_by_their_words():
         "a person walks over to them",
         "a person claps their hands together",
         "someone jumps with both feet together",
+        "a person dances salsa without a partner",
     ):
         assert partners.reach(text) == 0.0, text
 
