@@ -30,11 +30,16 @@ LEFT_HIP, RIGHT_HIP = 1, 2
 EXACT = "donot_use_mm_for_euclid_dist"  # no cancellation error, finite gradients at distance 0
 
 
+def denormalized(x: torch.Tensor, normalizer, dims: slice) -> torch.Tensor:
+    """The feature dims ``dims`` of normalised features [..., 262], in their own units."""
+    mean = torch.as_tensor(normalizer.mean, dtype=x.dtype, device=x.device)[dims]
+    std = torch.as_tensor(normalizer.std, dtype=x.dtype, device=x.device)[dims]
+    return x[..., dims] * std + mean
+
+
 def joints(x: torch.Tensor, normalizer) -> torch.Tensor:
     """Global joint positions [..., T, 22, 3] in metres from normalised features [..., T, 262]."""
-    mean = torch.as_tensor(normalizer.mean, dtype=x.dtype, device=x.device)[POSITIONS]
-    std = torch.as_tensor(normalizer.std, dtype=x.dtype, device=x.device)[POSITIONS]
-    return (x[..., POSITIONS] * std + mean).unflatten(-1, (NUM_JOINTS, 3))
+    return denormalized(x, normalizer, POSITIONS).unflatten(-1, (NUM_JOINTS, 3))
 
 
 def mix_reduce(value: torch.Tensor, mask: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
@@ -85,9 +90,7 @@ def planted_foot_loss(pred, gt, mask, weight, normalizer):
     contact channels of ``gt`` (normalised) in ``FOOT_JOINTS`` order. ``weight`` [B] says which
     samples count: those of little noise (``PLANTED_T_MAX``), where the prediction is sharp."""
     pj = joints(pred, normalizer)
-    mean = torch.as_tensor(normalizer.mean, dtype=gt.dtype, device=gt.device)[CONTACTS]
-    std = torch.as_tensor(normalizer.std, dtype=gt.dtype, device=gt.device)[CONTACTS]
-    down = ((gt[:, :-1, CONTACTS] * std + mean) > 0.5).to(pj.dtype)  # [B, T-1, 4]
+    down = (denormalized(gt[:, :-1], normalizer, CONTACTS) > 0.5).to(pj.dtype)  # [B, T-1, 4]
     feet = list(FOOT_JOINTS)
     vel = pj[:, 1:, feet] - pj[:, :-1, feet]
     per_frame = ((vel**2).sum(-1) * down).sum(-1)
