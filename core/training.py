@@ -174,6 +174,8 @@ class Trainer:
             model = FreeMotion(config)
         if a.contact_weight is not None:
             model.config.loss_weights["contact"] = a.contact_weight
+        if a.dropout is not None:
+            model.set_dropout(a.dropout)
         model.set_stage(a.stage)
         return model.to(self.device).train()
 
@@ -424,6 +426,9 @@ def parse_args(argv=None):
         "whose attention logits grow until a held-rate run diverges: docs/TRAINING.md)",
     )
     p.add_argument("--ema", type=float, default=0.999)
+    p.add_argument(
+        "--dropout", type=float, help="every dropout's rate (default: the checkpoint's or config's)"
+    )
     p.add_argument(
         "--real-fraction", type=float, default=0.5, help="stage 2: share of real (vs synthetic) pairs"
     )

@@ -310,3 +310,26 @@ def test_the_attention_logit_monitor_sees_one_attention_grow():
     assert after[grown] > 50 * before[grown]
     for k in ("blocks.0.sa_block", "blocks.0.condition_sa_block", "blocks.1.sa_block"):
         assert after[k] == before[k]
+
+
+def test_dropout_can_be_turned_off_for_a_continued_run(cache, tmp_path):
+    """``--dropout 0``: a model that under-fits continues with every dropout off, the checkpoint
+    says so, and in training mode its forward pass is then deterministic (with dropout it is not)."""
+    s1, s1b = tmp_path / "s1", tmp_path / "s1b"
+    base = ["--stage", "1", "--cache", str(cache), "--steps", "2", *TINY, *FAST]
+    assert train.main([*base, "--out", str(s1)]) == 0
+    assert (
+        train.main([*base, "--out", str(s1b), "--init", str(s1 / "last.safetensors"), "--dropout", "0"]) == 0
+    )
+    model = load_checkpoint(s1b / "last.safetensors").model
+    assert model.config.dropout == 0.0
+    assert load_checkpoint(s1 / "last.safetensors").model.config.dropout == 0.1
+
+    x, t, text = torch.randn(2, 10, 262), torch.tensor([500, 20]), torch.randn(2, 384)
+    mask = torch.ones(2, 10, dtype=torch.bool)
+    gen = model.generation.train()
+    assert torch.equal(gen(x, t, text, mask), gen(x, t, text, mask))
+    model.set_dropout(0.5)
+    assert not torch.equal(gen(x, t, text, mask), gen(x, t, text, mask))
+    with pytest.raises(ValueError, match="dropout"):
+        model.set_dropout(1.0)

@@ -23,7 +23,7 @@ from dataclasses import replace
 import torch
 from torch import nn
 
-from .blocks import zero_module
+from .blocks import MultiHeadAttention, zero_module
 from .config import ModelConfig
 from .denoiser import Denoiser
 from .diffusion import cosine_schedule, training_loss
@@ -171,6 +171,19 @@ class FreeMotion(nn.Module):
             p.requires_grad_(id(p) in trainable)
         self.frozen = {2: ("generation",), 3: ("generation", "interaction", "zero_linear")}.get(stage, ())
         self.train(self.training)
+
+    def set_dropout(self, rate: float) -> None:
+        """Every dropout of the model (feed-forward and attention) at ``rate``, kept in the config
+        so the checkpoint says what it was trained with: continuing a model that under-fits (its
+        validation loss still falls) without dropout gives it its full capacity."""
+        if not 0.0 <= rate < 1.0:
+            raise ValueError(f"dropout must be in [0, 1), not {rate}")
+        self.config = replace(self.config, dropout=rate)
+        for m in self.modules():
+            if isinstance(m, nn.Dropout):
+                m.p = rate
+            elif isinstance(m, MultiHeadAttention):
+                m.dropout = rate
 
     def freeze_generation(self, frozen: bool = True) -> None:
         rest = tuple(m for m in self.frozen if m != "generation")
