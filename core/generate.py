@@ -308,13 +308,18 @@ class Generator:
             x0 = guidance(x0, step, t) if guidance is not None else x0
             return held(x0, step, t) if held is not None else x0
 
+        # Fresh noise in every step lifts a free person's feet (core.scene.SamplerSettings.eta), but
+        # on a followed path it fights the path's pull: a foot then jumps up to a metre between two
+        # frames (body_check's 10 s circle: 25-27 m/s against 15-16 without it). A path samples
+        # deterministically.
+        eta = 0.0 if signal is not None and signal.active else settings.eta
         with self.sampling_mode():
             x0 = ddim_sample(
                 denoise,
                 self.model.schedule,
                 noise,
                 settings.steps,
-                settings.eta,
+                eta,
                 on_step,
                 hook,
                 generator=gen,

@@ -85,7 +85,12 @@ class SamplerSettings:
     # the text's effect kept, its frame-to-frame noise not amplified; 0: plain guidance.
     guidance_smoothing: float = 3.0
     seed: int = 0
-    eta: float = 0.0
+    # DDIM's η: the share of each step's noise drawn afresh (0: deterministic DDIM, the reference's).
+    # At 1 the feet lift higher in their swing, so fewer toes skim the floor while moving
+    # (docs/TRAINING.md, "Fresh noise in every step": test foot skating 0.115 against 0.125 at 0,
+    # FID and R-precision the same within their spread); a seed still gives the same motion.
+    # A person on a path samples with η = 0 whatever this says (core.generate.Generator).
+    eta: float = 1.0
     explicit_control: bool = True  # gradient steps toward path targets inside every DDIM step
     # The trained control branch as well, where the checkpoint has one. Off by default: with
     # explicit guidance the path is followed as closely without it, and it costs realism

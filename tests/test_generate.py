@@ -182,6 +182,22 @@ def test_explicit_control_pulls_the_pelvis_onto_the_path(tiny_checkpoint):
         generate.generate_scene(req, tiny_checkpoint)
 
 
+def test_fresh_noise_samples_free_people_and_a_path_is_sampled_without_it(tiny_checkpoint):
+    """η (SamplerSettings.eta, 1 by default) changes a free person's motion, the same for a seed;
+    a person on a path samples deterministically whatever η says (it fights the path's pull)."""
+    assert SamplerSettings().eta == 1.0
+    frames = 30
+    path = np.stack([np.linspace(0, 2, frames), np.linspace(0, 1, frames)], -1)
+    for followed in (None, path):
+        runs = []
+        for eta in (0.0, 1.0, 1.0):
+            req = request(1, frames=frames, steps=5, eta=eta)
+            req.people[0].path = followed
+            runs.append(generate.generate_scene(req, tiny_checkpoint)[0].positions)
+        assert np.array_equal(runs[1], runs[2])
+        assert np.array_equal(runs[0], runs[1]) == (followed is not None)
+
+
 def test_a_later_person_with_a_path_and_a_placement_follows_the_path(tiny_checkpoint):
     frames = 30
     path = np.stack([np.linspace(1, 2, frames), np.linspace(0, 1, frames)], -1)

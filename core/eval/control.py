@@ -440,7 +440,7 @@ def build_report(result: ControlResult) -> str:
 
 def evaluate_control(
     generator, cache, evaluators=None, *, split="test", max_clips=16, steps=20, seeds=2, seed=0,
-    guidance=None, strength=1.0, batch_size=16, pairs=True, log=None,
+    guidance=None, strength=1.0, batch_size=16, pairs=True, log=None, eta=None,
 ) -> ControlResult:  # fmt: skip
     """Everything but the files: the result that docs/control.json holds."""
     log = log or (lambda s: print(s, file=sys.stderr, flush=True))
@@ -448,7 +448,7 @@ def evaluate_control(
     has_branch = bool(generator.model.has_control_branch)
     settings = list(SETTINGS) if has_branch else ["none", "explicit"]
     guidance = guidance if guidance is not None else generator.checkpoint.config.cfg_scale
-    runner = Runner(generator, steps, guidance, strength)
+    runner = Runner(generator, steps, guidance, strength, eta)
     clips, skipped = held_out_clips(cache, split, max_clips, seed)
     if not clips:
         raise ValueError(f"no usable single-person clips in split {split!r}")
@@ -560,7 +560,7 @@ def pair_result(pair: Pair, prs: list[dict], settings: list[str]) -> PairResult:
 
 
 # evaluate_control's options that the command line gives under the same names
-RUN_OPTIONS = ("split", "max_clips", "steps", "seeds", "seed", "guidance", "strength", "batch_size")
+RUN_OPTIONS = ("split", "max_clips", "steps", "seeds", "seed", "guidance", "strength", "batch_size", "eta")
 
 
 def run(args, log=None) -> ControlResult:

@@ -304,7 +304,7 @@ def run(args, log=None) -> PaperResult:
     log, start, cache, generator = start_run(args, log)
     evaluators = load_evaluators(args.evaluator)
     guidance = args.guidance if args.guidance is not None else generator.checkpoint.config.cfg_scale
-    runner = Runner(generator, args.steps, guidance)
+    runner = Runner(generator, args.steps, guidance, eta=args.eta)
 
     n_single = len(SampleSource(cache, args.split, 1))
     pair_src = SampleSource(cache, args.split, 2)

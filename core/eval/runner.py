@@ -40,6 +40,7 @@ class Runner:
     steps: int
     guidance: float
     strength: float = 1.0
+    eta: float | None = None  # None: the product's default (SamplerSettings)
     timers: dict[str, Timer] = field(default_factory=dict)
 
     def scene(
@@ -57,9 +58,9 @@ class Runner:
 
         paths = paths or [None] * len(texts)
         people = [PersonSpec(t, frames, path=p, seed=s) for t, p, s in zip(texts, paths, seeds, strict=True)]
-        extra = {}
+        extra = {} if self.eta is None else {"eta": self.eta}
         if control is not None:
-            extra = {"explicit_control": control[0], "implicit_control": control[1]}
+            extra.update(explicit_control=control[0], implicit_control=control[1])
             extra["control_strength"] = self.strength
         settings = SamplerSettings(steps=self.steps, guidance_scale=self.guidance, seed=seeds[0], **extra)
         t0 = time.perf_counter()

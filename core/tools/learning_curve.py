@@ -30,6 +30,7 @@ def main(argv=None) -> int:
     p.add_argument("--log", type=Path, required=True)
     p.add_argument("--label", default="")
     p.add_argument("--clips", type=int, default=64)
+    p.add_argument("--eta", type=float, help="DDIM's η (default: the product's)")
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         ckpt = Path(tmp) / "ckpt.safetensors"
@@ -41,7 +42,7 @@ def main(argv=None) -> int:
             "--checkpoint", str(ckpt), "--split", "val", "--no-pairs", "--replications", "1",
             "--max-clips", str(args.clips), "--mm-prompts", "2", "--mm-repeats", "2",
             "--three-person-scenes", "0", "--out", str(Path(tmp) / "eval.md"), "--log-every", "1000",
-        ])  # fmt: skip
+        ] + ([] if args.eta is None else ["--eta", str(args.eta)]))  # fmt: skip
         result = paper.run(evaluation)
     gen = {k: round(v.mean, 4) for k, v in result.aggregate[paper.GEN_SINGLE].items()}
     point = {
@@ -49,6 +50,7 @@ def main(argv=None) -> int:
         "steps": meta.get("steps"),
         "samples": (meta.get("steps") or 0) * (meta.get("batch_size") or 0),
         "train_minutes": round((meta.get("train_seconds") or 0) / 60, 1),
+        "eta": evaluation.eta,
         **{k: gen[k] for k in ("top3@32", "fid", "mm_dist", "foot_skating", "diversity") if k in gen},
         "largest_attention_logit": max(logits.values()),
         "attention_logits": logits,
