@@ -309,10 +309,12 @@ class Generator:
             return held(x0, step, t) if held is not None else x0
 
         # Fresh noise in every step lifts a free person's feet (core.scene.SamplerSettings.eta), but
-        # on a followed path it fights the path's pull: a foot then jumps up to a metre between two
-        # frames (body_check's 10 s circle: 25-27 m/s against 15-16 without it). A path samples
-        # deterministically.
-        eta = 0.0 if signal is not None and signal.active else settings.eta
+        # it fights whatever the sample is held to: on a followed path a foot then jumps up to a
+        # metre between two frames (body_check's 10 s circle: 25-27 m/s against 15-16 without it),
+        # and a clip that continues held frames starts off them (a 10 s salsa follower's pelvis
+        # dropped 7-20 cm in the frame after the seam, against 1 cm). Those sample deterministically.
+        followed = signal is not None and signal.active and (steer is not None or "hint" in kwargs)
+        eta = 0.0 if followed or prefix is not None else settings.eta
         with self.sampling_mode():
             x0 = ddim_sample(
                 denoise,

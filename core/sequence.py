@@ -87,6 +87,13 @@ def ease_in(clip: np.ndarray, move_pelvis: bool = True) -> np.ndarray:
         pelvis[last + 1 :, [0, 2]] = pelvis[last, [0, 2]] + np.cumsum(step[:, [0, 2]], axis=0)
         moved = pelvis[:, None] - pos[:, :1]
         pos[last + 1 :] += moved[last + 1 :]
+    # And its height from where the overlap's last step would have taken it: a new clip may start
+    # higher or lower than the held frames end (a salsa follower's pelvis 7-20 cm lower in the
+    # frame after the seam), which would drop or lift the whole body in one frame.
+    pelvis_y = pos[:, 0, 1]
+    if len(frames):
+        gap = 2 * pelvis_y[last] - pelvis_y[last - 1] - pelvis_y[OVERLAP]
+        pos[frames, :, 1] += (1 - w[:, :, 0]) * gap
     pos[frames] = pos[frames, :1] + np.einsum("tjk,tlk->tjl", rel, y_rotation(h))
     out = clip.copy()
     out[:, layout.POSITIONS] = pos.reshape(T, -1)

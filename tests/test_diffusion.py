@@ -142,9 +142,15 @@ def test_batched_guidance_equals_two_passes(model, schedule, P):
         separate = guided_denoiser_unbatched(model, text, 3.5, **kwargs)(x, t)
         conditional = model(x, t, text, mask, cond, cond_mask)
         unconditional = model(x, t, torch.zeros_like(text), mask, cond, cond_mask)
-    assert torch.allclose(batched, separate, atol=1e-5)
-    assert torch.allclose(batched, 3.5 * conditional - 2.5 * unconditional, atol=1e-5)
-    assert torch.allclose(guided_denoiser(model, text, 1.0, **kwargs)(x, t), conditional, atol=1e-5)
+
+    # Equal to float32 rounding of the largest values: a batch of two may take other matmul kernels
+    # than a batch of one (outputs up to about 90 here differ by up to 5e-5 on a CPU without AMX).
+    def close(a, b):
+        return float((a - b).abs().max()) <= 2e-6 * float(b.abs().max()) + 1e-6
+
+    assert close(batched, separate)
+    assert close(batched, 3.5 * conditional - 2.5 * unconditional)
+    assert close(guided_denoiser(model, text, 1.0, **kwargs)(x, t), conditional)
 
 
 def sample(model, schedule, seed, eta=0.0):
