@@ -89,7 +89,7 @@ class SamplerSettings:
     # At 1 the feet lift higher in their swing, so fewer toes skim the floor while moving
     # (docs/TRAINING.md, "Fresh noise in every step": test foot skating 0.115 against 0.125 at 0,
     # FID and R-precision the same within their spread); a seed still gives the same motion.
-    # A person on a path samples with η = 0 whatever this says (core.generate.Generator).
+    # A followed path and a clip continuing held frames sample with η = 0 (core.generate.Generator).
     eta: float = 1.0
     explicit_control: bool = True  # gradient steps toward path targets inside every DDIM step
     # The trained control branch as well, where the checkpoint has one. Off by default: with
