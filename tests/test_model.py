@@ -365,3 +365,17 @@ def test_bfloat16_training_attention_equals_the_fused_kernel():
     x32 = x.detach().float().requires_grad_()
     reference(x32, pad).square().sum().backward()
     assert ((grad.float() - x32.grad).norm() / x32.grad.norm()) < 0.05
+
+
+def test_attention_weights_are_dropped_only_on_the_benchs_earlier_path():
+    """Training in float32 (a CPU without bfloat16, a GPU) trains the same model as the bfloat16
+    path, which never drops attention weights; only the training bench's emulation of the earlier
+    code path (``explicit_training`` off) does."""
+    from core.model.blocks import MultiHeadAttention
+
+    torch.manual_seed(0)
+    attention = MultiHeadAttention(16, 2, dropout=0.5).train()
+    x = torch.randn(2, 5, 16)
+    assert torch.equal(attention(x), attention(x))
+    attention.explicit_training = False
+    assert not torch.equal(attention(x), attention(x))

@@ -94,7 +94,12 @@ class MultiHeadAttention(nn.Module):
         ):
             y = _explicit_attention(q, k, v, mask)
         else:
-            y = F.scaled_dot_product_attention(q, k, v, mask, self.dropout if self.training else 0.0)
+            # Attention weights are dropped only on the training bench's emulation of the earlier
+            # path: every model here was trained on the bfloat16 path, which never drops them, and
+            # a run on a CPU or GPU without it must train the same model (measured on a float32 CPU:
+            # continuing the default with them dropped took the contact loss from 0.0003 to 0.017).
+            drop = self.dropout if self.training and not self.explicit_training else 0.0
+            y = F.scaled_dot_product_attention(q, k, v, mask, drop)
         return self.out_proj(y.transpose(1, 2).reshape(B, q_len, D))
 
 
