@@ -313,7 +313,7 @@ class Generator:
         # metre between two frames (body_check's 10 s circle: 25-27 m/s against 15-16 without it),
         # and a clip that continues held frames starts off them (a 10 s salsa follower's pelvis
         # dropped 7-20 cm in the frame after the seam, against 1 cm). Those sample deterministically.
-        followed = signal is not None and signal.active and (steer is not None or "hint" in kwargs)
+        followed = signal is not None and signal.active and (steer is not None or self._reads_hints(settings))
         eta = 0.0 if followed or prefix is not None else settings.eta
         with self.sampling_mode():
             x0 = ddim_sample(
