@@ -422,8 +422,9 @@ def parse_args(argv=None):
         "--hold",
         nargs="+",
         metavar="MODULE",
-        help="parameters under these names keep their values (e.g. generation.blocks.3.condition_sa_block, "
-        "whose attention logits grow until a held-rate run diverges: docs/TRAINING.md)",
+        help="parameters under these names keep their values: a run continued from the default holds "
+        "generation.blocks.3.condition_sa_block (its attention logits grow until a held-rate run diverges) "
+        "and generation.out (trained in float32 it costs the samples their spread): docs/TRAINING.md",
     )
     p.add_argument("--ema", type=float, default=0.999)
     p.add_argument(

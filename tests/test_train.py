@@ -273,18 +273,20 @@ def test_a_resumed_run_goes_on_exactly_as_one_that_never_stopped(cache, tmp_path
 
 
 def test_held_modules_keep_their_values_while_the_rest_trains(cache, tmp_path):
-    """``--hold``: an attention whose logits run away in a long run keeps its weights (docs/TRAINING.md);
-    the rest of the generation module trains on, and a name that holds nothing is refused."""
+    """``--hold``: an attention whose logits run away in a long run and the output layer (which a
+    float32 run drifts) keep their weights (docs/TRAINING.md); the rest of the generation module
+    trains on, and a name that holds nothing is refused."""
     s1, s1b = tmp_path / "s1", tmp_path / "s1b"
     base = ["--stage", "1", "--cache", str(cache), "--steps", "3", *TINY, *FAST]
     assert train.main([*base, "--out", str(s1)]) == 0
-    held = "generation.blocks.1.condition_sa_block"
-    argv = [*base, "--out", str(s1b), "--init", str(s1 / "last.safetensors"), "--hold", held]
+    held = ("generation.blocks.1.condition_sa_block", "generation.out")
+    argv = [*base, "--out", str(s1b), "--init", str(s1 / "last.safetensors"), "--hold", *held]
     assert train.main(argv) == 0
     before = load_checkpoint(s1 / "last.safetensors").model.state_dict()
     after = load_checkpoint(s1b / "last.safetensors").model.state_dict()
     same = {k for k in after if k.startswith("generation.") and torch.equal(after[k], before[k])}
-    assert {k for k in after if k.startswith(held)} <= same
+    for name in held:
+        assert {k for k in after if k.startswith(name)} and {k for k in after if k.startswith(name)} <= same
     assert any(k.startswith("generation.blocks.0.") for k in set(after) - same)  # the rest trained
     with pytest.raises(SystemExit, match="no parameter of the model"):
         train.main([*base, "--out", str(tmp_path / "s1c"), "--hold", "generation.blocks.9"])
