@@ -24,8 +24,9 @@ def lr_at(
     """Linear warm-up, then a cosine to zero over the steps or over the time budget (``time_share``:
     the share of it spent), whichever runs out first: a run capped by minutes still anneals, on
     any machine, whatever its speed. ``schedule="constant"`` holds ``base`` after the warm-up:
-    in every stage-1 run the samples lost diversity and FID doubled once a cosine went below
-    about half its rate (docs/TRAINING.md), and the EMA of the weights does the averaging."""
+    in every stage-1 run that trained its output layer the samples lost diversity and FID doubled
+    once a cosine went below about half its rate (with that layer held they did not:
+    docs/TRAINING.md), and the EMA of the weights does the averaging."""
     if step < warmup:
         return base * (step + 1) / warmup
     if schedule == "constant":
