@@ -286,7 +286,8 @@ def test_held_modules_keep_their_values_while_the_rest_trains(cache, tmp_path):
     after = load_checkpoint(s1b / "last.safetensors").model.state_dict()
     same = {k for k in after if k.startswith("generation.") and torch.equal(after[k], before[k])}
     for name in held:
-        assert {k for k in after if k.startswith(name)} and {k for k in after if k.startswith(name)} <= same
+        under = {k for k in after if k.startswith(name)}
+        assert under and under <= same
     assert any(k.startswith("generation.blocks.0.") for k in set(after) - same)  # the rest trained
     with pytest.raises(SystemExit, match="no parameter of the model"):
         train.main([*base, "--out", str(tmp_path / "s1c"), "--hold", "generation.blocks.9"])
