@@ -48,6 +48,7 @@ from .scene import (
 )
 from .text import get_encoder
 from .text_mirror import mirror_text
+from .vocabulary import PAIR, Vocabulary, of_checkpoint
 
 WEIGHTS = Path(__file__).resolve().parent / "weights"
 DEFAULT_NAME = "freemotion_default"
@@ -215,6 +216,7 @@ class Generator:
         self._models = {torch.float32: self.model}  # the denoiser per dtype, made on first use
         self.normalizer = motion.Normalizer(self.checkpoint.mean, self.checkpoint.std)
         self.encoder = get_encoder()
+        self.vocabulary = Vocabulary.from_json(self.checkpoint.metadata.get("vocabulary"))
         self.lock = threading.Lock()
 
     def model_in(self, dtype: torch.dtype):
@@ -351,10 +353,16 @@ class Generator:
         validate(request)
         return self._generate_valid(request, progress, cancel)
 
+    def prompt_warnings(self, request: SceneRequest) -> list[list[str]]:
+        """Each person's warnings about its texts, before anything is sampled: words the text
+        encoder cannot read, and prompts the model's vocabulary does not hold (core.vocabulary)."""
+        return prompt_warnings(request, self.vocabulary, self.encoder)
+
     def _generate_valid(self, request: SceneRequest, progress, cancel) -> list[PersonMotion]:
         """:meth:`generate` of a request :func:`validate` has accepted."""
         s = request.settings
         people = request.people
+        flags = self.prompt_warnings(request)
         # Model-frame features of everyone so far, the conditions of later people: the given
         # people first, in the canonical frame of the first one's first frame (as the training
         # pairs hold their first person), else in person 1's frame placed by its placement.
@@ -441,11 +449,8 @@ class Generator:
             self._to_world(f, spec.text, R_world, t_world, s.plant_feet)
             for f, spec in zip(generated[len(given) :], people, strict=True)
         ]
-        shared = [f"The interaction text: {w}." for w in self.encoder.warnings(request.interaction_text)]
-        for k, (person, spec) in enumerate(zip(out, people, strict=True), 1):
-            texts = [spec.text] + [a.text for a in spec.then]
-            own = [f"Character {k}: {w}." for text in texts for w in self.encoder.warnings(text)]
-            person.warnings = own + shared
+        for person, warnings in zip(out, flags, strict=True):
+            person.warnings = warnings
         return out
 
     def _sample_mirrored(
@@ -568,6 +573,36 @@ class Generator:
             offsets=dec.offsets,
             fps=layout.FPS,
         )
+
+
+def prompt_warnings(request: SceneRequest, vocabulary: Vocabulary, encoder) -> list[list[str]]:
+    """:meth:`Generator.prompt_warnings` for a vocabulary read on its own (no weights loaded)."""
+    text = request.interaction_text
+    shared = [f"The interaction text: {w}." for w in encoder.warnings(text)]
+    if len(request.people) + len(request.given) > 1:
+        shared += [f"The interaction text: {w}." for w in vocabulary.warnings(text, encoder, PAIR)]
+    out = []
+    for k, spec in enumerate(request.people, 1):
+        own = []
+        for t in [spec.text] + [a.text for a in spec.then]:
+            own += [f"Character {k}: {w}." for w in encoder.warnings(t) + vocabulary.warnings(t, encoder)]
+        out.append(own + shared)
+    return out
+
+
+def known_actions(checkpoint: str | Path | None = None) -> Vocabulary:
+    """What a checkpoint (the embedded default when None) was trained on: its vocabulary, read from
+    its JSON without loading the weights. ``.actions`` lists them; ``.match(prompt, encoder)``
+    says how close a prompt comes."""
+    return of_checkpoint(checkpoint or default_checkpoint())
+
+
+def check_prompts(request: SceneRequest, checkpoint: str | Path | None = None) -> list[str]:
+    """Every warning about the request's texts that generation would attach, without sampling
+    (each once, in order)."""
+    validate(request)
+    flags = prompt_warnings(request, known_actions(checkpoint), get_encoder())
+    return list(dict.fromkeys(w for person in flags for w in person))
 
 
 class GeneratorCache:

@@ -450,6 +450,10 @@ def generate(args: argparse.Namespace) -> dict:
     given = read_given(args.react_to)
     plan.request.given = [m.positions for m in given]
     scene_run.check_request(plan, args.checkpoint)
+    # Before any sampling: a prompt the model does not know is said at once, not after the wait.
+    early = scene_run.prompt_warnings(plan, args.checkpoint)
+    for warning in early:
+        print(f"freemotion: warning: {warning}", file=sys.stderr, flush=True)
     scene_run.use_threads(args.threads)
     motions = scene_run.run(plan, args.checkpoint, progress=_progress)
     summary = scene_run.apply(bpy.context, plan, motions)
@@ -475,7 +479,7 @@ def generate(args: argparse.Namespace) -> dict:
     )
     add_camera_and_light(scene, motions)
     result = {"summary": summary, "blend": args.out.resolve()}
-    result["warnings"] = list(dict.fromkeys(w for m in motions for w in m.warnings))
+    result["warnings"] = [w for w in dict.fromkeys(w for m in motions for w in m.warnings) if w not in early]
     save_blend(args.out)
     if args.bvh_dir is not None:
         result["bvh"] = write_bvh(motions, plan.characters, args.bvh_dir)
@@ -492,7 +496,39 @@ def generate(args: argparse.Namespace) -> dict:
     return result
 
 
+def list_actions(argv: list[str]) -> int:
+    """``--list-actions [--checkpoint FILE]``: the model's vocabulary, one action a line."""
+    parser = argparse.ArgumentParser(
+        prog="python -m freemotion_blender.cli --list-actions",
+        description="Print the actions a checkpoint was trained on, one a line.",
+    )
+    parser.add_argument("--list-actions", action="store_true", required=True)
+    parser.add_argument("--checkpoint", type=Path, default=None, help="model checkpoint (default: embedded)")
+    args = parser.parse_args(argv)
+    from ._core import load
+    from ._core import scene as core_scene
+
+    try:
+        vocabulary = load("generate").known_actions(args.checkpoint)
+    except core_scene.GenerationError as exc:
+        print(f"freemotion: error: {exc}", file=sys.stderr)
+        return 1
+    if not vocabulary.actions:
+        print("freemotion: error: this checkpoint carries no vocabulary", file=sys.stderr)
+        return 1
+    for action in vocabulary.actions:
+        print(action.line())
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if "--list-actions" in argv:
+        return list_actions(argv)
+    if argv[:1] == ["teach"]:
+        from . import teach_cli
+
+        return teach_cli.main(argv[1:])
     args = parse_args(argv)
     import bpy
 

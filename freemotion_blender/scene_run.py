@@ -318,6 +318,11 @@ def use_threads(threads: int) -> None:
         torch.set_num_threads(threads)
 
 
+def prompt_warnings(plan: Plan, checkpoint=None) -> list[str]:
+    """What generation will warn about the plan's texts, said before it samples (no bpy)."""
+    return load("generate").check_prompts(plan.request, checkpoint)
+
+
 def run(plan: Plan, checkpoint=None, progress=None, cancel=None) -> list:
     """Generate every person of the plan (no bpy; safe on a worker thread)."""
     generate = load("generate")
