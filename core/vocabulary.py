@@ -9,8 +9,8 @@ vector comes to those captions' vectors than to everyday actions the model may n
 An absolute cosine alone does not separate them: "claps their hands" is as near "waves with the right
 hand" (0.56) as "backs away" is to "walks backwards" (0.47). Below the vocabulary's threshold
 (calibrated by ``python -m core.tools.vocabulary`` on lists of known paraphrases and unknown actions)
-the prompt is flagged. An action with little motion behind it (``RARE_CLIPS``, ``RARE_SECONDS``) is listed but named as rare: a
-prompt that lands on it is warned that it may not come out.
+the prompt is flagged. An action with little motion behind it (``RARE_CLIPS``, ``RARE_SECONDS``)
+is listed but named as rare: a prompt that lands on it is warned that it may not come out.
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ class KnownAction:
         styles = f"; styles: {', '.join(self.styles)}" if self.styles else ""
         rare = " (rare: may not come out)" if self.rare else ""
         pair = " [two people]" if self.kind == PAIR else ""
-        return f"{self.name}{pair}{rare}: {amount}; e.g. \"{self.phrasings[0]}\"{styles}"
+        return f'{self.name}{pair}{rare}: {amount}; e.g. "{self.phrasings[0]}"{styles}'
 
 
 @dataclass
@@ -72,7 +72,8 @@ class Match:
     def warning(self) -> str | None:
         names = ", ".join(f"'{a.name}'" for a in self.nearest)
         if not self.known:
-            unseen = f"it reads nearer to '{self.unseen}', which no training clip shows; " if self.unseen else ""
+            unseen = f"it reads nearer to '{self.unseen}', which no training clip shows; "
+            unseen = unseen if self.unseen else ""
             return (
                 f"'{self.text}' is not among what this model learned ({unseen}closeness "
                 f"{self.score:+.2f}, below {self.threshold:+.2f}); nearest known: {names}"
@@ -86,8 +87,10 @@ class Match:
         return None
 
 
-_DETERMINERS = frozenset("a an the this that one my our your his her their".split())
-_PRONOUNS = frozenset("he she it they someone somebody everyone anyone".split())
+_DETERMINERS = frozenset(
+    ["a", "an", "the", "this", "that", "one", "my", "our", "your", "his", "her", "their"]
+)
+_PRONOUNS = frozenset(["he", "she", "it", "they", "someone", "somebody", "everyone", "anyone"])
 _PAIR_SUBJECT = re.compile(
     r"^(?:the\s+)?(?:two|both|a pair of|a couple of|the two of them|a couple|one person)\s*"
     r"(?:people|persons|dancers|friends|partners|men|women|kids|children|players)?\s+",
@@ -201,7 +204,7 @@ class Vocabulary:
     def match(self, text: str, encoder, kind: str = PERSON) -> Match | None:
         """How close ``text`` comes to the actions of ``kind``; None when there are none to compare
         (a checkpoint without a vocabulary) or the text is empty."""
-        if not text.strip():
+        if not text.strip() or not self.of_kind(kind):
             return None
         vectors, owner = self._table(encoder, kind)
         if not owner:

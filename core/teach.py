@@ -1,0 +1,381 @@
+"""Teach a checkpoint a studio's motion library on the studio's own CPU, forgetting nothing.
+
+The user's machine does not have the base model's training data, so nothing here needs it:
+
+* **Low-rank updates on a frozen base.** Every weight of the generation module that maps text and
+  motion (the text embedding, the self-attention's projections, the feed-forward layers and the
+  AdaLN scales) learns a rank-``RANK`` correction ``B·A`` (torch's parametrizations); the base weights
+  never change, and the output layer, which a float32 run wears down fastest (docs/TRAINING.md), is
+  not touched at all. At the end the corrections are merged into the weights, so the result is an
+  ordinary checkpoint of the same architecture.
+* **Replay of the base model's own samples.** Before training, the base model samples its own
+  vocabulary (each known action in two phrasings, a few seeds, few DDIM steps); half of every batch
+  is those samples with their texts, so what it did before stays what it is trained to do.
+* The interaction module and the control branch are kept as they are.
+
+The new checkpoint's vocabulary is the base's plus the library's actions. The output is written
+whole or not at all (a temporary name in the same folder, then a rename); a cancelled or failed run
+leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn.utils import parametrize
+
+from . import layout, motion
+from . import library as library_module
+from .data.cache import Cache, ClipEntry, Manifest
+from .data.dataset import SingleMotionDataset, collate
+from .generate import default_checkpoint
+from .model.checkpoint import load_checkpoint, paths, save_checkpoint
+from .model.freemotion import FreeMotion
+from .model.sampler import ddim_sample, guided_denoiser
+from .scene import Cancelled, GenerationError, InvalidInput
+from .text import get_encoder
+from .training import embed
+from .vocabulary import COMPARED, PERSON, SHOWN, KnownAction, Vocabulary, motion_words
+
+RANK = 8
+LR = 1e-3
+WARMUP = 30
+BATCH = 16
+CROP = (60, 150)  # frames of a training crop, drawn per batch
+REPLAY_SHARE = 0.5
+REPLAY_FRAMES = 120
+REPLAY_SEEDS = 2
+REPLAY_STEPS = 20
+SAVE_SECONDS = 15.0  # kept free at the end of the budget for merging and writing
+LICENCE = "the studio's own motion library (its licence as the studio holds it)"
+
+
+@dataclass
+class TeachProgress:
+    fraction: float  # of the whole run
+    seconds_left: float
+    message: str
+
+
+@dataclass
+class TeachReport:
+    out: Path
+    actions: list[str]
+    clips: int
+    motion_seconds: float
+    steps: int
+    seconds: float
+    warnings: list[str] = field(default_factory=list)
+    snapshots: list[Path] = field(default_factory=list)
+
+
+class LowRank(nn.Module):
+    """W + B·A·(alpha / rank), B zero at the start: the base weight's correction."""
+
+    def __init__(self, weight: torch.Tensor, rank: int = RANK, alpha: float = 2.0 * RANK):
+        super().__init__()
+        out_dim, in_dim = weight.shape
+        self.a = nn.Parameter(torch.randn(rank, in_dim) / math.sqrt(in_dim))
+        self.b = nn.Parameter(torch.zeros(out_dim, rank))
+        self.scale = alpha / rank
+
+    def forward(self, weight: torch.Tensor) -> torch.Tensor:
+        return weight + (self.b @ self.a) * self.scale
+
+
+def _targets(model: FreeMotion) -> list[tuple[nn.Module, str]]:
+    """The generation module's weights that learn a correction (module, parameter name)."""
+    out = [(model.generation.text_embed, "weight")]
+    for block in model.generation.blocks:
+        out.append((block.sa_block.attention, "in_proj_weight"))
+        out.append((block.sa_block.attention.out_proj, "weight"))
+        out.append((block.sa_block.norm.emb_layers[1], "weight"))
+        out.append((block.ffn.linear1, "weight"))
+        out.append((block.ffn.linear2, "weight"))
+        out.append((block.ffn.norm.emb_layers[1], "weight"))
+    return out
+
+
+def add_low_rank(model: FreeMotion, rank: int = RANK) -> list[nn.Parameter]:
+    """Freeze ``model`` and give its targets low-rank corrections; returns what trains."""
+    model.requires_grad_(False)
+    params = []
+    for module, name in _targets(model):
+        lr = LowRank(getattr(module, name).detach(), rank)
+        parametrize.register_parametrization(module, name, lr)
+        params += [lr.a, lr.b]
+    return params
+
+
+def merge_low_rank(model: FreeMotion) -> FreeMotion:
+    """The corrections folded into the weights (the model's own parameter names again)."""
+    for module, name in _targets(model):
+        if parametrize.is_parametrized(module, name):
+            parametrize.remove_parametrizations(module, name, leave_parametrized=True)
+    return model
+
+
+# --- replay ------------------------------------------------------------------------------------
+
+
+@torch.inference_mode()
+def base_samples(model, normalizer, encoder, texts: list[str], frames: int, seed: int, steps: int):
+    """The base model's own motion for each text [len(texts), frames, 262] (features)."""
+    gen = torch.Generator().manual_seed(seed)
+    out = []
+    for i in range(0, len(texts), 16):
+        chunk = texts[i : i + 16]
+        text = FreeMotion.text_vector(encoder.encode(chunk), None)
+        mask = torch.ones(len(chunk), frames, dtype=torch.bool)
+        denoise = guided_denoiser(model, text, model.config.cfg_scale, mask=mask, cond=None, cond_mask=None)
+        noise = torch.randn(len(chunk), frames, layout.FEATURE_DIM, generator=gen)
+        x0 = ddim_sample(denoise, model.schedule, noise, steps=steps)
+        feats = normalizer.denormalize(x0.numpy().astype(np.float64))
+        out += [motion.reconcile(f) for f in feats]
+    return out
+
+
+def replay_texts(vocabulary: Vocabulary) -> list[tuple[str, list[str]]]:
+    """(text to sample, texts to train it with) per well-known person action of the base."""
+    out = []
+    for a in vocabulary.of_kind(PERSON):
+        if a.rare:
+            continue
+        for p in a.phrasings[:2]:
+            out.append((p, a.phrasings))
+    return out
+
+
+# --- the library's vocabulary ---------------------------------------------------------------
+
+
+def library_vocabulary(lib: library_module.Library) -> Vocabulary:
+    actions = []
+    for name, clips in lib.actions().items():
+        texts = list(dict.fromkeys(t for c in clips for t in c.texts))
+        actions.append(
+            KnownAction(
+                name=name,
+                phrasings=texts[:SHOWN],
+                captions=list(dict.fromkeys(motion_words(t) for t in texts))[:COMPARED],
+                clips=len(clips),
+                seconds=round(sum(c.seconds for c in clips), 1),
+                kind=PERSON,
+                source="studio library",
+            )
+        )
+    return Vocabulary(actions)
+
+
+# --- the run -----------------------------------------------------------------------------------
+
+
+def _cache(clips: list[tuple[np.ndarray, list[str], str]], normalizer) -> Cache:
+    """An in-memory dataset of (features, texts, group) clips, all in the train split."""
+    entries, blocks, cursor = [], [], 0
+    for i, (feats, texts, group) in enumerate(clips):
+        entries.append(
+            ClipEntry(
+                id=f"clip{i}", source=group, start=cursor, frames=len(feats), texts=texts, split="train"
+            )
+        )
+        blocks.append(feats.astype(np.float32))
+        cursor += len(feats)
+    return Cache(np.concatenate(blocks), normalizer, Manifest(clips=entries))
+
+
+def _draw(data, rng, n: int, normalizer):
+    data.max_frames = int(rng.integers(CROP[0], CROP[1] + 1))
+    idx = rng.choice(len(data), n, p=data.weights)
+    return collate([data[int(i)] for i in idx], normalizer)
+
+
+def _write(model, normalizer, encoder_id: str, metadata: dict, out: Path) -> None:
+    """Both files under temporary names in ``out``'s folder, then renamed: whole or nothing."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    weights, config = paths(out)
+    tmp_dir = Path(tempfile.mkdtemp(prefix=".freemotion-teach-", dir=out.parent))
+    try:
+        tmp_weights, tmp_config = save_checkpoint(
+            tmp_dir / weights.name, model, normalizer, encoder_id, metadata, half=True
+        )
+        os.replace(tmp_weights, weights)
+        os.replace(tmp_config, config)
+    except OSError as exc:
+        raise GenerationError(f"could not write the taught model to {out}: {exc.strerror or exc}") from exc
+    finally:
+        for p in tmp_dir.glob("*"):
+            p.unlink(missing_ok=True)
+        tmp_dir.rmdir()
+
+
+def teach(
+    library: Path,
+    out: Path,
+    minutes: float,
+    base: Path | None = None,
+    progress: Callable[[TeachProgress], None] | None = None,
+    cancel: Callable[[], bool] | None = None,
+    threads: int = 0,
+    seed: int = 0,
+    convert: Callable[[Path, Path], Path] | None = None,
+    overwrite: bool = False,
+    snapshot_minutes: tuple[float, ...] = (),
+) -> TeachReport:
+    """Learn the library under ``library`` within ``minutes`` (reading, replay, training and
+    writing together) and write the new checkpoint to ``out``. ``snapshot_minutes``: also write
+    ``out``'s stem + ``.<m>min`` at those minutes of the run (for a learning curve)."""
+    start = time.time()
+    out = Path(out)
+    if not (isinstance(minutes, int | float) and math.isfinite(minutes) and 0 < minutes <= 24 * 60):
+        raise InvalidInput(f"minutes must be a number in (0, 1440], not {minutes!r}")
+    if out.suffix != ".safetensors":
+        raise InvalidInput(f"the output must be a .safetensors file, not {out.name}")
+    if not overwrite and any(p.exists() for p in paths(out)):
+        raise InvalidInput(f"{out} exists already; choose another name or allow overwriting")
+    base = Path(base) if base else default_checkpoint()
+    library = Path(library)
+    if library.resolve() in out.resolve().parents:
+        raise InvalidInput("the output must not be written into the library folder")
+    budget = minutes * 60.0
+    if threads > 0:
+        torch.set_num_threads(threads)
+
+    def tell(fraction: float, message: str) -> None:
+        if cancel is not None and cancel():
+            raise Cancelled("teaching was cancelled; nothing was written")
+        if progress is not None:
+            progress(TeachProgress(min(fraction, 1.0), max(budget - (time.time() - start), 0.0), message))
+
+    tell(0.0, "reading the library")
+    with tempfile.TemporaryDirectory(prefix="freemotion-library-") as tmp:
+        lib = library_module.read_library(
+            library, convert, Path(tmp), lambda i, n: tell(0.02 * i / n, f"reading file {i} of {n}")
+        )
+    checkpoint = load_checkpoint(base)
+    normalizer = motion.Normalizer(checkpoint.mean, checkpoint.std)
+    encoder = get_encoder()
+    base_vocabulary = Vocabulary.from_json(checkpoint.metadata.get("vocabulary"))
+    taught = library_vocabulary(lib)
+
+    clips = []
+    for c in lib.clips:
+        lead, follow = library_module.features(c)
+        clips.append((lead, c.texts, c.action))
+        if follow is not None:
+            clips.append((follow, c.texts, c.action))
+    new_data = SingleMotionDataset(_cache(clips, normalizer), seed=seed, balance=1.0, from_start=0.3)
+
+    replay = []
+    todo = replay_texts(base_vocabulary)
+    model = checkpoint.model.eval()
+    for s in range(REPLAY_SEEDS):
+        tell(
+            0.02 + 0.08 * s / REPLAY_SEEDS, f"sampling what the model knows ({len(todo)} texts, pass {s + 1})"
+        )
+        feats = base_samples(
+            model, normalizer, encoder, [t for t, _ in todo], REPLAY_FRAMES, seed + s, REPLAY_STEPS
+        )
+        replay += [(f, texts, "replay") for f, (_, texts) in zip(feats, todo, strict=True)]
+    old_data = SingleMotionDataset(_cache(replay, normalizer), seed=seed + 1) if replay else None
+    encoder.encode(new_data.all_texts() + (old_data.all_texts() if old_data else []))
+
+    student = copy.deepcopy(model)
+    params = add_low_rank(student)
+    student.set_stage(1)
+    student.requires_grad_(False)
+    for p in params:
+        p.requires_grad_(True)
+    student.train()
+    optim = torch.optim.AdamW(params, lr=LR, weight_decay=0.0)
+    rng = np.random.default_rng(seed)
+    torch.manual_seed(seed)
+    train_start = time.time()
+    train_budget = budget - (train_start - start) - SAVE_SECONDS
+    if train_budget <= 0:
+        raise InvalidInput(
+            f"{minutes:g} minutes are used up before training starts (reading and sampling took "
+            f"{train_start - start:.0f} s); give more minutes"
+        )
+    step, losses, snapshots = 0, [], []
+    pending = sorted(m * 60.0 for m in snapshot_minutes if 0 < m * 60.0 < budget)
+    while (elapsed := time.time() - train_start) < train_budget:
+        share = elapsed / train_budget
+        lr = LR * min(1.0, (step + 1) / WARMUP) * 0.5 * (1 + math.cos(math.pi * share))
+        for g in optim.param_groups:
+            g["lr"] = lr
+        n_old = int(round(BATCH * REPLAY_SHARE)) if old_data else 0
+        parts = [_draw(new_data, rng, BATCH - n_old, normalizer)]
+        if n_old:
+            parts.append(_draw(old_data, rng, n_old, normalizer))
+        loss = 0.0
+        for b in parts:  # two crops of their own lengths; one step over both
+            b["text"] = FreeMotion.text_vector(embed(encoder, b.pop("texts"), "cpu"), None)
+            b.pop("interactions")
+            part, _ = student.training_loss(b, 1, normalizer)
+            loss = loss + part * (len(b["motion"]) / BATCH)
+        optim.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(params, 1.0)
+        optim.step()
+        step += 1
+        losses.append(loss.item())
+        if pending and time.time() - start >= pending[0]:
+            snap = out.with_name(f"{out.stem}.{pending.pop(0) / 60:g}min.safetensors")
+            _write(
+                merge_low_rank(copy.deepcopy(student)).eval(),
+                normalizer,
+                checkpoint.text_encoder,
+                _metadata(checkpoint, lib, taught, base_vocabulary, step, time.time() - start, base),
+                snap,
+            )
+            snapshots.append(snap)
+        if step % 10 == 0:
+            tell(0.1 + 0.88 * share, f"step {step}, loss {np.mean(losses[-10:]):.4f}")
+    tell(0.99, "writing the model")
+    merged = merge_low_rank(student).eval()
+    meta = _metadata(checkpoint, lib, taught, base_vocabulary, step, time.time() - start, base)
+    _write(merged, normalizer, checkpoint.text_encoder, meta, out)
+    tell(1.0, "done")
+    return TeachReport(
+        out=out,
+        actions=[a.name for a in taught.actions],
+        clips=len(lib.clips),
+        motion_seconds=round(sum(c.seconds for c in lib.clips), 1),
+        steps=step,
+        seconds=round(time.time() - start, 1),
+        warnings=lib.messages(),
+        snapshots=snapshots,
+    )
+
+
+def _metadata(checkpoint, lib, taught: Vocabulary, base_vocabulary: Vocabulary, steps, seconds, base) -> dict:
+    meta = copy.deepcopy(checkpoint.metadata)
+    vocabulary = base_vocabulary.merged(taught)
+    data = dict(meta.get("data") or {})
+    data["licences"] = list(dict.fromkeys([*(data.get("licences") or []), LICENCE]))
+    meta.update(
+        data=data,
+        vocabulary=vocabulary.to_json(),
+        taught={
+            "base": Path(base).name,
+            "library": lib.root.name,
+            "actions": [a.name for a in taught.actions],
+            "clips": len(lib.clips),
+            "motion_seconds": round(sum(c.seconds for c in lib.clips), 1),
+            "steps": steps,
+            "seconds": round(seconds, 1),
+            "method": f"rank-{RANK} updates of the generation module, half of each batch the base's own samples",
+        },
+    )
+    return meta

@@ -1,0 +1,144 @@
+"""Teaching a library: a new checkpoint that knows the library's actions, written whole or not at
+all, with the base's output layer, interaction module and vocabulary kept."""
+
+from __future__ import annotations
+
+import copy
+import errno
+import json
+import shutil
+
+import pytest
+import torch
+from library_fixtures import make_library
+
+from core import teach
+from core.model.checkpoint import load_checkpoint, paths
+from core.scene import Cancelled, GenerationError, InvalidInput
+from core.vocabulary import KnownAction, Vocabulary
+
+
+@pytest.fixture
+def base(tiny_checkpoint, tmp_path):
+    """The tiny checkpoint with a vocabulary of one action, so replay has something to sample."""
+    weights, config = paths(tiny_checkpoint)
+    out = tmp_path / "base" / "base.safetensors"
+    out.parent.mkdir()
+    shutil.copy(weights, out)
+    header = json.loads(config.read_text())
+    walks = KnownAction("walks", ["a person walks", "someone walks"], ["walks"], clips=20, seconds=300.0)
+    header["metadata"]["vocabulary"] = Vocabulary([walks], threshold=0.02).to_json()
+    paths(out)[1].write_text(json.dumps(header))
+    return out
+
+
+@pytest.fixture
+def lib(tmp_path):
+    return make_library(tmp_path / "lib", per_action=2, frames=90)
+
+
+def _files(folder):
+    return sorted(p.name for p in folder.iterdir())
+
+
+def test_low_rank_updates_merge_into_the_same_model(tiny_checkpoint):
+    model = load_checkpoint(tiny_checkpoint).model
+    params = teach.add_low_rank(model)
+    with torch.no_grad():
+        for p in params:
+            p.normal_(0, 0.05)
+    x, t = torch.randn(2, 20, 262), torch.tensor([10, 500])
+    text, mask = torch.randn(2, 384), torch.ones(2, 20, dtype=torch.bool)
+    model.eval()
+    with torch.no_grad():
+        before = model(x, t, text, mask)
+        merged = teach.merge_low_rank(copy.deepcopy(model))
+        after = merged(x, t, text, mask)
+    torch.testing.assert_close(after, before, atol=1e-4, rtol=1e-4)
+    assert set(merged.state_dict()) == set(load_checkpoint(tiny_checkpoint).model.state_dict())
+
+
+@pytest.mark.slow
+def test_a_library_is_taught_into_a_new_checkpoint(base, lib, tmp_path):
+    out = tmp_path / "out" / "taught.safetensors"
+    seen = []
+    report = teach.teach(lib, out, minutes=0.5, base=base, progress=seen.append, threads=1)
+    assert report.out == out and report.steps > 0 and report.clips == 4
+    assert set(report.actions) == {"arms up", "sway"}
+    assert seen[0].fraction == 0.0 and seen[-1].fraction == 1.0
+    assert all(0 <= p.fraction <= 1 and p.seconds_left >= 0 for p in seen)
+    assert _files(out.parent) == ["taught.json", "taught.safetensors"]  # no temporary left
+
+    old, new = load_checkpoint(base), load_checkpoint(out)
+    o, n = old.model.state_dict(), new.model.state_dict()
+    assert set(o) == set(n)
+    unchanged = [k for k in o if k.startswith(("interaction.", "zero_linear", "generation.out."))]
+    assert unchanged and all(torch.allclose(o[k], n[k], atol=1e-3) for k in unchanged)
+    assert any(not torch.allclose(o[k], n[k], atol=1e-4) for k in o if ".blocks." in k and "generation" in k)
+    assert (new.mean == old.mean).all() and (new.std == old.std).all()  # the base's normaliser
+
+    meta = new.metadata
+    names = [a["name"] for a in meta["vocabulary"]["actions"]]
+    assert names[0] == "walks" and {"arms up", "sway"} <= set(names)
+    assert meta["vocabulary"]["threshold"] == 0.02
+    assert meta["taught"]["clips"] == 4 and meta["taught"]["steps"] == report.steps
+    assert any("studio" in licence for licence in meta["data"]["licences"])
+
+
+def test_existing_output_and_bad_arguments_are_refused(base, lib, tmp_path):
+    out = tmp_path / "taught.safetensors"
+    out.write_bytes(b"the user's file")
+    with pytest.raises(InvalidInput, match="exists already"):
+        teach.teach(lib, out, 1.0, base=base)
+    assert out.read_bytes() == b"the user's file"
+    for minutes in (0, -1, float("nan"), float("inf"), "5"):
+        with pytest.raises(InvalidInput, match="minutes"):
+            teach.teach(lib, tmp_path / "a.safetensors", minutes, base=base)
+    with pytest.raises(InvalidInput, match=".safetensors"):
+        teach.teach(lib, tmp_path / "a.pt", 1.0, base=base)
+    with pytest.raises(InvalidInput, match="into the library"):
+        teach.teach(lib, lib / "Sway" / "x.safetensors", 1.0, base=base)
+
+
+def test_a_cancelled_run_writes_nothing(base, lib, tmp_path):
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    calls = []
+
+    def cancel():
+        calls.append(1)
+        return len(calls) > 3
+
+    with pytest.raises(Cancelled):
+        teach.teach(lib, out_dir / "t.safetensors", 0.5, base=base, cancel=cancel, threads=1)
+    assert _files(out_dir) == []
+
+
+def test_a_full_disk_leaves_no_file(base, lib, tmp_path, monkeypatch):
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(teach, "save_checkpoint", full)
+    monkeypatch.setattr(teach, "SAVE_SECONDS", 1.0)
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    with pytest.raises(GenerationError, match="No space left on device"):
+        teach.teach(lib, out_dir / "t.safetensors", 0.1, base=base, threads=1)
+    assert _files(out_dir) == []
+
+
+@pytest.mark.slow
+def test_cli_teach(base, lib, tmp_path, capsys):
+    from freemotion_blender import cli
+
+    out = tmp_path / "cli.safetensors"
+    argv = ["teach", "--library", str(lib), "--minutes", "0.3", "--out", str(out)]
+    assert cli.main([*argv, "--checkpoint", str(base), "--threads", "1"]) == 0
+    captured = capsys.readouterr()
+    assert "freemotion: teach" in captured.err and "left" in captured.err
+    assert "taught 2 actions" in captured.out and out.exists()
+    assert cli.main([*argv, "--checkpoint", str(base)]) == 1  # exists: refused
+    assert "exists already" in capsys.readouterr().err
+    assert cli.main(["teach", "--library", str(tmp_path / "no"), "--minutes", "1", "--out", str(out)]) == 1
+    with pytest.raises(SystemExit):
+        cli.main(["teach", "--library", str(lib), "--minutes", "nan", "--out", str(out)])
