@@ -6,8 +6,8 @@ The user's machine does not have the base model's training data, so nothing here
   motion (the text embedding, the self-attention's projections, the feed-forward layers and the
   AdaLN scales) learns a rank-``RANK`` correction ``B·A`` (torch's parametrizations); the base weights
   never change, and the output layer, which a float32 run wears down fastest (docs/TRAINING.md), is
-  not touched at all. At the end the corrections are merged into the weights, so the result is an
-  ordinary checkpoint of the same architecture.
+  not touched at all. At the end the corrections are added into a copy of the base's weights, so
+  the result is an ordinary checkpoint of the same architecture.
 * **Replay of the base model's own samples.** Before training, the base model samples its own
   vocabulary (each known action in two phrasings, a few seeds, few DDIM steps); half of every batch
   is those samples with their texts, so what it did before stays what it is trained to do.
@@ -117,12 +117,14 @@ def add_low_rank(model: FreeMotion, rank: int = RANK) -> list[nn.Parameter]:
     return params
 
 
-def merge_low_rank(model: FreeMotion) -> FreeMotion:
-    """The corrections folded into the weights (the model's own parameter names again)."""
-    for module, name in _targets(model):
-        if parametrize.is_parametrized(module, name):
-            parametrize.remove_parametrizations(module, name, leave_parametrized=True)
-    return model
+def merged(student: FreeMotion, base: FreeMotion) -> FreeMotion:
+    """A copy of ``base`` with ``student``'s corrected weights: an ordinary model again. (Removing
+    the parametrizations of a deep copy would break the student: they share its generated class.)"""
+    out = copy.deepcopy(base).eval()
+    with torch.no_grad():
+        for (ms, name), (mo, _) in zip(_targets(student), _targets(out), strict=True):
+            getattr(mo, name).copy_(getattr(ms, name))
+    return out
 
 
 # --- replay ------------------------------------------------------------------------------------
@@ -332,20 +334,14 @@ def teach(
         losses.append(loss.item())
         if pending and time.time() - start >= pending[0]:
             snap = out.with_name(f"{out.stem}.{pending.pop(0) / 60:g}min.safetensors")
-            _write(
-                merge_low_rank(copy.deepcopy(student)).eval(),
-                normalizer,
-                checkpoint.text_encoder,
-                _metadata(checkpoint, lib, taught, base_vocabulary, step, time.time() - start, base),
-                snap,
-            )
+            meta = _metadata(checkpoint, lib, taught, base_vocabulary, step, time.time() - start, base)
+            _write(merged(student, model), normalizer, checkpoint.text_encoder, meta, snap)
             snapshots.append(snap)
         if step % 10 == 0:
             tell(0.1 + 0.88 * share, f"step {step}, loss {np.mean(losses[-10:]):.4f}")
     tell(0.99, "writing the model")
-    merged = merge_low_rank(student).eval()
     meta = _metadata(checkpoint, lib, taught, base_vocabulary, step, time.time() - start, base)
-    _write(merged, normalizer, checkpoint.text_encoder, meta, out)
+    _write(merged(student, model), normalizer, checkpoint.text_encoder, meta, out)
     tell(1.0, "done")
     return TeachReport(
         out=out,
@@ -375,7 +371,7 @@ def _metadata(checkpoint, lib, taught: Vocabulary, base_vocabulary: Vocabulary, 
             "motion_seconds": round(sum(c.seconds for c in lib.clips), 1),
             "steps": steps,
             "seconds": round(seconds, 1),
-            "method": f"rank-{RANK} updates of the generation module, half of each batch the base's own samples",
+            "method": f"rank-{RANK} updates of the generation module; half of each batch the base's samples",
         },
     )
     return meta

@@ -42,7 +42,8 @@ def _files(folder):
 
 
 def test_low_rank_updates_merge_into_the_same_model(tiny_checkpoint):
-    model = load_checkpoint(tiny_checkpoint).model
+    base = load_checkpoint(tiny_checkpoint).model.eval()
+    model = copy.deepcopy(base)
     params = teach.add_low_rank(model)
     with torch.no_grad():
         for p in params:
@@ -52,9 +53,12 @@ def test_low_rank_updates_merge_into_the_same_model(tiny_checkpoint):
     model.eval()
     with torch.no_grad():
         before = model(x, t, text, mask)
-        merged = teach.merge_low_rank(copy.deepcopy(model))
+        merged = teach.merged(model, base)
         after = merged(x, t, text, mask)
+        again = model(x, t, text, mask)  # the student still runs after a snapshot
     torch.testing.assert_close(after, before, atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(again, before)
+    assert not torch.allclose(base(x, t, text, mask), before, atol=1e-3)
     assert set(merged.state_dict()) == set(load_checkpoint(tiny_checkpoint).model.state_dict())
 
 
@@ -62,12 +66,16 @@ def test_low_rank_updates_merge_into_the_same_model(tiny_checkpoint):
 def test_a_library_is_taught_into_a_new_checkpoint(base, lib, tmp_path):
     out = tmp_path / "out" / "taught.safetensors"
     seen = []
-    report = teach.teach(lib, out, minutes=0.5, base=base, progress=seen.append, threads=1)
+    report = teach.teach(
+        lib, out, minutes=0.5, base=base, progress=seen.append, threads=1, snapshot_minutes=(0.15,)
+    )
     assert report.out == out and report.steps > 0 and report.clips == 4
     assert set(report.actions) == {"arms up", "sway"}
     assert seen[0].fraction == 0.0 and seen[-1].fraction == 1.0
     assert all(0 <= p.fraction <= 1 and p.seconds_left >= 0 for p in seen)
-    assert _files(out.parent) == ["taught.json", "taught.safetensors"]  # no temporary left
+    snapshot = out.with_name("taught.0.15min.safetensors")
+    assert report.snapshots == [snapshot] and load_checkpoint(snapshot).metadata["taught"]["steps"] > 0
+    assert _files(out.parent) == ["taught.0.15min.json", snapshot.name, "taught.json", "taught.safetensors"]
 
     old, new = load_checkpoint(base), load_checkpoint(out)
     o, n = old.model.state_dict(), new.model.state_dict()

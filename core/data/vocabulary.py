@@ -45,7 +45,8 @@ class _Groups:
 
     def add(self, name, kind, texts, frames, source, style=None):
         e = self.entries.setdefault(
-            (name, kind), {"plain": [], "texts": [], "compare": [], "styles": [], "clips": 0, "frames": 0, "sources": []}
+            (name, kind),
+            {"plain": [], "texts": [], "compare": [], "styles": [], "clips": 0, "frames": 0, "sources": []},
         )
         e["plain" if style in (None, "normal") else "texts"] += texts
         e["compare"] += [motion_words(t) for t in texts]

@@ -53,7 +53,9 @@ def write_into(checkpoint, vocabulary: vocab.Vocabulary) -> Path:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m core.tools.vocabulary", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m core.tools.vocabulary", description=__doc__.split("\n", 1)[0]
+    )
     parser.add_argument("command", choices=("list", "build", "rates"))
     parser.add_argument("--checkpoint", type=Path, default=None, help="default: the embedded model")
     parser.add_argument("--cache", type=Path, default=Path("cache/dataset"), help="for build")
