@@ -82,8 +82,9 @@ class TeachReport:
 class LowRank(nn.Module):
     """W + B·A·(alpha / rank), B zero at the start: the base weight's correction."""
 
-    def __init__(self, weight: torch.Tensor, rank: int = RANK, alpha: float = 2.0 * RANK):
+    def __init__(self, weight: torch.Tensor, rank: int = RANK, alpha: float | None = None):
         super().__init__()
+        alpha = 2.0 * rank if alpha is None else alpha
         out_dim, in_dim = weight.shape
         self.a = nn.Parameter(torch.randn(rank, in_dim) / math.sqrt(in_dim))
         self.b = nn.Parameter(torch.zeros(out_dim, rank))
@@ -233,6 +234,9 @@ def teach(
     convert: Callable[[Path, Path], Path] | None = None,
     overwrite: bool = False,
     snapshot_minutes: tuple[float, ...] = (),
+    rank: int = RANK,
+    lr: float = LR,
+    replay_share: float = REPLAY_SHARE,
 ) -> TeachReport:
     """Learn the library under ``library`` within ``minutes`` (reading, replay, training and
     writing together) and write the new checkpoint to ``out``. ``snapshot_minutes``: also write
@@ -293,13 +297,13 @@ def teach(
     encoder.encode(new_data.all_texts() + (old_data.all_texts() if old_data else []))
 
     student = copy.deepcopy(model)
-    params = add_low_rank(student)
+    params = add_low_rank(student, rank)
     student.set_stage(1)
     student.requires_grad_(False)
     for p in params:
         p.requires_grad_(True)
     student.train()
-    optim = torch.optim.AdamW(params, lr=LR, weight_decay=0.0)
+    optim = torch.optim.AdamW(params, lr=lr, weight_decay=0.0)
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
     train_start = time.time()
@@ -313,10 +317,9 @@ def teach(
     pending = sorted(m * 60.0 for m in snapshot_minutes if 0 < m * 60.0 < budget)
     while (elapsed := time.time() - train_start) < train_budget:
         share = elapsed / train_budget
-        lr = LR * min(1.0, (step + 1) / WARMUP) * 0.5 * (1 + math.cos(math.pi * share))
         for g in optim.param_groups:
-            g["lr"] = lr
-        n_old = int(round(BATCH * REPLAY_SHARE)) if old_data else 0
+            g["lr"] = lr * min(1.0, (step + 1) / WARMUP) * 0.5 * (1 + math.cos(math.pi * share))
+        n_old = int(round(BATCH * replay_share)) if old_data else 0
         parts = [_draw(new_data, rng, BATCH - n_old, normalizer)]
         if n_old:
             parts.append(_draw(old_data, rng, n_old, normalizer))
