@@ -4,8 +4,9 @@ The zip is one package, as Blender extensions must be: the files of ``freemotion
 root, ``core/`` copied in beside them (so it imports as ``<extension>.core``; see
 ``freemotion_blender/_core.py``), the embedded checkpoint under ``core/weights/``, and
 ``addon_manifest.toml`` written as ``blender_manifest.toml``. Only what the add-on runs goes in:
-tests, caches, the command-line tools (``core/tools``), evaluation (``core/eval``), the dataset
-builders (``core/data``) and the modules only they use stay out.
+tests, caches, the command-line tools (``core/tools``), evaluation (``core/eval``), the training
+loop and the modules only they use stay out; ``core/data`` goes in, since teaching a library
+(``core/teach.py``, the panel's *Library* section) reads motion with it.
 
 The build is deterministic: entries sorted, fixed timestamps and permissions, fixed compression,
 so the same tree always gives the same bytes.
@@ -52,7 +53,6 @@ EXCLUDED_NAMES = {MANIFEST_NAME, "evaluator.safetensors", "evaluator.json", "EVA
 EXCLUDED_CORE = {
     "tools",
     "eval",
-    "data",
     "training.py",
     "training_state.py",
     "gestures.py",

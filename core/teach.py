@@ -43,8 +43,7 @@ from .model.checkpoint import load_checkpoint, paths, save_checkpoint
 from .model.freemotion import FreeMotion
 from .model.sampler import ddim_sample, guided_denoiser
 from .scene import Cancelled, GenerationError, InvalidInput
-from .text import get_encoder
-from .training import embed
+from .text import embed, get_encoder
 from .vocabulary import COMPARED, PERSON, SHOWN, KnownAction, Vocabulary, motion_words
 
 RANK = 8

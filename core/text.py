@@ -301,6 +301,16 @@ _shared: TextEncoder | None = None
 _shared_lock = threading.Lock()
 
 
+def embed(encoder, texts: list[str], device="cpu") -> torch.Tensor:
+    """Sentence embeddings with "" mapped to the zero vector (the unconditional text): what a
+    training batch's texts become. ``encoder``: a TextEncoder or an EmbeddingTable."""
+    out = torch.zeros(len(texts), encoder.dim)
+    idx = [i for i, t in enumerate(texts) if t]
+    if idx:
+        out[idx] = encoder.encode([texts[i] for i in idx])
+    return out.to(device)
+
+
 def get_encoder() -> TextEncoder:
     """The process-wide encoder, loaded on first use; safe to call from several threads at once."""
     global _shared

@@ -35,15 +35,6 @@ from .provenance import git_commit
 REPO = Path(__file__).resolve().parents[1]
 
 
-def embed(encoder, texts: list[str], device) -> torch.Tensor:
-    """Sentence embeddings with "" mapped to the zero vector (the unconditional text)."""
-    out = torch.zeros(len(texts), encoder.dim)
-    idx = [i for i, t in enumerate(texts) if t]
-    if idx:
-        out[idx] = encoder.encode([texts[i] for i in idx])
-    return out.to(device)
-
-
 def _relative(path: Path) -> str:
     """A path as a checkpoint records it: relative to the repository where it lies inside it, so
     no machine's folders end up in committed weights."""
@@ -258,8 +249,8 @@ class Trainer:
 
     def with_text(self, b: dict) -> dict:
         """The batch on the device with its texts embedded into one conditioning vector a sample."""
-        text = embed(self.encoder, b.pop("texts"), self.device)
-        inter = embed(self.encoder, b.pop("interactions"), self.device)
+        text = text_module.embed(self.encoder, b.pop("texts"), self.device)
+        inter = text_module.embed(self.encoder, b.pop("interactions"), self.device)
         b = {k: v.to(self.device) for k, v in b.items()}
         b["text"] = FreeMotion.text_vector(text, inter)
         return b

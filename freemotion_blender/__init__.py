@@ -10,7 +10,7 @@ from __future__ import annotations
 
 
 def _classes() -> tuple:
-    from . import bone_map_editor, crowd, operators, preferences, properties, ui
+    from . import bone_map_editor, crowd, library, operators, preferences, properties, ui, vocabulary
 
     return (
         *properties.classes,
@@ -18,6 +18,8 @@ def _classes() -> tuple:
         *operators.classes,
         *crowd.classes,
         *bone_map_editor.classes,
+        *vocabulary.classes,
+        *library.classes,
         *ui.classes,
     )
 
@@ -36,9 +38,11 @@ def register() -> None:
 def unregister() -> None:
     import bpy
 
-    from . import _core, operators, preferences, properties
+    from . import _core, library, operators, preferences, properties, vocabulary
 
     operators.unregister_jobs()
+    library.unregister_jobs()
+    vocabulary.unregister_checks()
     generate = _core.loaded("generate")
     if generate is not None:  # the models' memory goes with the add-on (no import of torch here)
         generate.GENERATORS.clear()

@@ -116,8 +116,13 @@ class FREEMOTION_OT_generate(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
+        from . import library
+
         if running():
             cls.poll_message_set("A generation is already running")
+            return False
+        if library.running():
+            cls.poll_message_set("Teaching is running; generate when it is done")
             return False
         return context.scene is not None
 

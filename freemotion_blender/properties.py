@@ -28,6 +28,8 @@ SAMPLER_DEFAULTS = core_scene.SamplerSettings()  # core's defaults are the add-o
 FRAME_LIMIT = 1048574  # Blender's MAXFRAME
 MAX_CROWD = 500
 DEFAULT_PROMPTS = "a person walks forward; a person stands and talks; a person waves with the right hand"
+LIBRARY_MINUTES = (1.0, 240.0)  # what Teach accepts (library.MIN_MINUTES, MAX_MINUTES)
+LIBRARY_OUTPUT = "//freemotion_taught.safetensors"
 
 
 def _is_armature(_self, obj) -> bool:
@@ -465,6 +467,49 @@ class FREEMOTION_PG_given(bpy.types.PropertyGroup):
     )
 
 
+class FREEMOTION_PG_library(bpy.types.PropertyGroup):
+    """What the Library section teaches the model: a studio's motion files, and where it goes."""
+
+    folder: StringProperty(
+        name="Library",
+        description=(
+            "Folder of motion files (.bvh, .bvh.gz, .fbx), one sub-folder per action (its name "
+            "captions the takes: jump_forward/, karate/), or a captions.csv beside them; never written to"
+        ),
+        default="",
+        subtype="DIR_PATH",
+    )
+    minutes: FloatProperty(
+        name="Minutes",
+        description=(
+            f"How long teaching may take, reading, sampling and writing included ({LIBRARY_MINUTES[0]:g}-"
+            f"{LIBRARY_MINUTES[1]:g}; Teach refuses other values): more minutes learn the library better"
+        ),
+        default=20.0,
+        # Not clamped, like the lengths: a typed 500 is refused with the range, not made 240.
+        min=0.0,
+        max=100000.0,
+        soft_min=LIBRARY_MINUTES[0],
+        soft_max=LIBRARY_MINUTES[1],
+        step=100,
+        precision=1,
+    )
+    output: StringProperty(
+        name="Output",
+        description=(
+            "The taught model's file (.safetensors, with its .json beside it); // is the blend "
+            "file's folder (the home folder while the file is unsaved)"
+        ),
+        default=LIBRARY_OUTPUT,
+        subtype="FILE_PATH",
+    )
+    overwrite: BoolProperty(
+        name="Overwrite",
+        description="Replace the output file if it exists (otherwise Teach refuses)",
+        default=False,
+    )
+
+
 class FREEMOTION_PG_scene(bpy.types.PropertyGroup):
     """Everything the FreeMotion panel edits for one scene."""
 
@@ -497,6 +542,11 @@ class FREEMOTION_PG_scene(bpy.types.PropertyGroup):
     )
     crowd: PointerProperty(
         type=FREEMOTION_PG_crowd, name="Crowd", description="How Add Crowd lays out its characters"
+    )
+    library: PointerProperty(
+        type=FREEMOTION_PG_library,
+        name="Library",
+        description="The motion library the Library section teaches the model, and the output file",
     )
     sampler_started: BoolProperty(
         name="Sampler Started",
@@ -561,6 +611,20 @@ class FREEMOTION_PG_status(bpy.types.PropertyGroup):
         return min(1.0, done / (self.person_count * self.step_count))
 
 
+class FREEMOTION_PG_teach_status(bpy.types.PropertyGroup):
+    """Progress of the running teaching, written on the main thread by the modal operator."""
+
+    running: BoolProperty(name="Running", description="Teaching is in progress", default=False)
+    fraction: FloatProperty(
+        name="Progress", description="Share of the run done", default=0.0, min=0.0, max=1.0, subtype="FACTOR"
+    )
+    seconds_left: FloatProperty(
+        name="Time Left", description="Seconds of the run's budget left", default=0.0, min=0.0
+    )
+    message: StringProperty(name="Status", description="What the last or current run is doing", default="")
+    is_error: BoolProperty(name="Failed", description="The last run ended with an error", default=False)
+
+
 classes = (
     FREEMOTION_PG_bone_pair,
     FREEMOTION_PG_action,
@@ -568,8 +632,10 @@ classes = (
     FREEMOTION_PG_sampler,
     FREEMOTION_PG_crowd,
     FREEMOTION_PG_given,
+    FREEMOTION_PG_library,
     FREEMOTION_PG_scene,
     FREEMOTION_PG_status,
+    FREEMOTION_PG_teach_status,
 )
 
 
@@ -584,8 +650,14 @@ def register_properties() -> None:
         name="FreeMotion Status",
         description="Progress of the running FreeMotion generation",
     )
+    bpy.types.WindowManager.freemotion_teach = PointerProperty(
+        type=FREEMOTION_PG_teach_status,
+        name="FreeMotion Teaching",
+        description="Progress of the running FreeMotion teaching",
+    )
 
 
 def unregister_properties() -> None:
+    del bpy.types.WindowManager.freemotion_teach
     del bpy.types.WindowManager.freemotion_status
     del bpy.types.Scene.freemotion

@@ -9,8 +9,10 @@ from __future__ import annotations
 import bpy
 from bpy.props import EnumProperty
 
-from . import bone_map_editor, bone_maps, preferences, properties
+from . import bone_map_editor, bone_maps, library, preferences, properties, vocabulary
+from .library import FREEMOTION_OT_teach, FREEMOTION_OT_teach_cancel
 from .operators import FREEMOTION_OT_cancel, FREEMOTION_OT_generate, FREEMOTION_OT_remove_unused_actions
+from .vocabulary import FREEMOTION_OT_pick_action
 
 
 def _settings(context):
@@ -29,6 +31,16 @@ def rig_status(armature, bone_map_file: str = "", edited: bool = False) -> tuple
         return f"Rig: {bone_maps.detect_bone_map(armature).label}", "ARMATURE_DATA"
     except bone_maps.BoneMapError:
         return "Rig: not recognised; give it a bone map", "ERROR"
+
+
+def prompt_row(layout, owner, name: str, target: str, text: str | None = None) -> None:
+    """A prompt field with the search button of the model's known actions beside it."""
+    row = layout.row(align=True)
+    if text is None:
+        row.prop(owner, name)
+    else:
+        row.prop(owner, name, text=text)
+    row.operator(FREEMOTION_OT_pick_action.bl_idname, text="", icon="VIEWZOOM").target = target
 
 
 def unique_name(characters, base: str, skip=None) -> str:
@@ -328,7 +340,8 @@ class FREEMOTION_PT_main(bpy.types.Panel):
             box = layout.box()
             box.use_property_split = True
             box.use_property_decorate = False
-            box.prop(item, "prompt", text="Prompt")
+            prompt_row(box, item, "prompt", "PROMPT", text="Prompt")
+            vocabulary.draw_warnings(box, context, item.prompt)
             col = box.column(align=True)
             col.prop(item, "start_frame")
             col.prop(item, "seconds")
@@ -340,6 +353,10 @@ class FREEMOTION_PT_main(bpy.types.Panel):
             col.operator(FREEMOTION_OT_action_remove.bl_idname, icon="REMOVE", text="")
             col.operator(FREEMOTION_OT_action_move.bl_idname, icon="TRIA_UP", text="").direction = "UP"
             col.operator(FREEMOTION_OT_action_move.bl_idname, icon="TRIA_DOWN", text="").direction = "DOWN"
+            if 0 <= item.active_action < len(item.actions):
+                col.separator()
+                col.operator(FREEMOTION_OT_pick_action.bl_idname, icon="VIEWZOOM", text="").target = "THEN"
+                vocabulary.draw_warnings(box, context, item.actions[item.active_action].prompt)
             box.prop(item, "target")
             if item.target is None:
                 box.label(text="A new rig will be created", icon="INFO")
@@ -354,7 +371,9 @@ class FREEMOTION_PT_main(bpy.types.Panel):
             box.prop(item, "ground")
             box.prop(item, "seed")
 
-        layout.prop(settings, "interaction", text="Interaction")
+        prompt_row(layout, settings, "interaction", "INTERACTION", text="Interaction")
+        if len(settings.characters) + len(settings.react_to) > 1:  # as generation checks it
+            vocabulary.draw_warnings(layout, context, settings.interaction, vocabulary.PAIR)
         layout.label(text="React To")
         row = layout.row()
         row.template_list("FREEMOTION_UL_given", "", settings, "react_to", settings, "active_given", rows=1)
@@ -448,6 +467,44 @@ class FREEMOTION_PT_sampler(bpy.types.Panel):
         layout.operator(FREEMOTION_OT_sampler_defaults.bl_idname, icon="LOOP_BACK")
 
 
+class FREEMOTION_PT_library(bpy.types.Panel):
+    bl_label = "Library"
+    bl_idname = "FREEMOTION_PT_library"
+    bl_parent_id = "FREEMOTION_PT_main"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "FreeMotion"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.use_property_decorate = False
+        settings = _settings(context).library
+        status = context.window_manager.freemotion_teach
+        col = layout.column()
+        col.enabled = not status.running
+        col.prop(settings, "folder")
+        col.prop(settings, "minutes")
+        col.prop(settings, "output")
+        col.prop(settings, "overwrite")
+        base = preferences.checkpoint(context)
+        layout.label(text=f"Teaches: {base.name if base is not None else 'the embedded model'}", icon="FILE")
+        col = layout.column()
+        row = col.row(align=True)
+        row.scale_y = 1.2
+        if status.running:
+            row.operator(FREEMOTION_OT_teach_cancel.bl_idname, icon="CANCEL")
+            text = f"{100 * status.fraction:.0f}%, {library.time_left(status.seconds_left)} left"
+            col.progress(factor=status.fraction, type="BAR", text=text)
+        else:
+            row.operator(FREEMOTION_OT_teach.bl_idname, icon="EXPERIMENTAL")
+        if status.message:
+            row = col.row()
+            row.alert = status.is_error
+            row.label(text=status.message, icon="ERROR" if status.is_error else "INFO")
+
+
 classes = (
     FREEMOTION_OT_character_add,
     FREEMOTION_OT_character_remove,
@@ -465,4 +522,5 @@ classes = (
     FREEMOTION_PT_main,
     FREEMOTION_PT_crowd,
     FREEMOTION_PT_sampler,
+    FREEMOTION_PT_library,
 )

@@ -68,16 +68,20 @@ def _unresolved(sources: dict[str, str]) -> list[str]:
 
 
 def test_zip_ships_only_what_the_addon_runs(extension_zip):
-    """No command-line tools, evaluation or dataset builders; and every import of the zip's own
-    modules resolves inside it."""
+    """No command-line tools, evaluation or training loop; and every import of the zip's own
+    modules resolves inside it (the dataset modules are in: teaching a library reads with them)."""
     with zipfile.ZipFile(extension_zip) as zf:
         sources = {n: zf.read(n).decode() for n in zf.namelist() if n.endswith(".py")}
-    assert not any(n.startswith(("core/tools/", "core/eval/", "core/data/")) for n in sources)
-    assert not {"core/training_state.py", "core/gestures.py", "core/integrity.py"} & set(sources)
+    assert not any(n.startswith(("core/tools/", "core/eval/")) for n in sources)
+    assert not {"core/training.py", "core/training_state.py", "core/gestures.py"} & set(sources)
+    assert {"core/teach.py", "core/library.py", "core/vocabulary.py", "core/data/cache.py"} <= set(sources)
     assert _unresolved(sources) == []
     # ... and a module left out would be found.
     less = {n: t for n, t in sources.items() if n != "core/text_mirror.py"}
-    assert _unresolved(less) == ["core/generate.py: from .text_mirror"]
+    assert _unresolved(less) == [
+        "core/data/dataset.py: from ..text_mirror",
+        "core/generate.py: from .text_mirror",
+    ]
     assert _unresolved({**sources, "x.py": 'load("eval.metrics")'}) == ["x.py: load('eval.metrics')"]
 
 
