@@ -38,10 +38,9 @@ def register() -> None:
 def unregister() -> None:
     import bpy
 
-    from . import _core, library, operators, preferences, properties, vocabulary
+    from . import _core, jobs, preferences, properties, vocabulary
 
-    operators.unregister_jobs()
-    library.unregister_jobs()
+    jobs.unregister_jobs()
     vocabulary.unregister_checks()
     generate = _core.loaded("generate")
     if generate is not None:  # the models' memory goes with the add-on (no import of torch here)

@@ -12,6 +12,8 @@ becomes the new file, so the next Generate uses it; on failure or cancel it stay
 
 In background mode (``blender -b``, bpy as a module) modal operators do not run: ``invoke``
 falls back to ``execute``, which converts and teaches synchronously.
+
+The thread, the status helpers, the timer and Cancel are :mod:`.jobs`', shared with Generate.
 """
 
 from __future__ import annotations
@@ -20,20 +22,19 @@ import math
 import os
 import shutil
 import tempfile
-import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import bpy
 
-from . import fbx_bvh, preferences, properties
+from . import fbx_bvh, jobs, preferences, properties
 from ._core import load, loaded
 from ._core import scene as core_scene
+from .jobs import GENERATION, TEACHING
 
 MIN_MINUTES, MAX_MINUTES = properties.LIBRARY_MINUTES
 DEFAULT_OUTPUT = properties.LIBRARY_OUTPUT
 SUFFIX = ".safetensors"
-TIMER_SECONDS = 0.1
 InvalidInput = core_scene.InvalidInput
 
 
@@ -143,28 +144,24 @@ def _sentence(text: str) -> str:
 
 
 def describe(exc: Exception) -> str:
-    from .operators import describe as describe_exception
-
-    return _sentence(describe_exception(exc, "Teaching"))
+    return _sentence(jobs.describe(exc, "Teaching"))
 
 
-class TeachJob:
+class TeachJob(jobs.Job):
     """One teaching run: FBX conversion (main thread, :meth:`convert_next`), then ``teach`` (on a
-    worker thread with :meth:`start`, or here with :meth:`run`)."""
+    worker thread with :meth:`start`, or here with :meth:`run`). ``progress`` is core's latest
+    TeachProgress and, on success, ``report`` core's TeachReport."""
+
+    thread_name = "FreeMotion teaching"
 
     def __init__(self, plan: TeachPlan, threads: int):
+        super().__init__()
         self.plan = plan
         self.threads = threads
-        self.cancel_event = threading.Event()
-        self.done = threading.Event()
-        self.progress = None  # core's latest TeachProgress, replaced whole: atomic for readers
         self.report = None
-        self.error: str | None = None
-        self.cancelled = False
         self.todo = list(plan.fbx)
         self.converted: dict[Path, Path | str] = {}
         self.tmp = Path(tempfile.mkdtemp(prefix="freemotion-fbx-")) if plan.fbx else None
-        self.thread: threading.Thread | None = None
 
     # -- FBX, on the main thread ----------------------------------------------------------------
 
@@ -194,62 +191,28 @@ class TeachJob:
     def _on_progress(self, progress) -> None:
         self.progress = progress
 
-    def run(self) -> None:
+    def work(self) -> None:
         plan = self.plan
-        try:
-            self.report = load("teach").teach(
-                plan.library,
-                plan.out,
-                plan.minutes,
-                base=plan.base,
-                progress=self._on_progress,
-                cancel=self.cancel_event.is_set,
-                threads=self.threads,
-                convert=self._convert,
-                overwrite=plan.overwrite,
-            )
-        except Exception as exc:
-            self.cancelled = isinstance(exc, core_scene.Cancelled)
-            self.error = describe(exc)
-        finally:
-            self.cleanup()  # core has read the converted files (a file operation: any thread)
-            self.done.set()
+        self.report = load("teach").teach(
+            plan.library,
+            plan.out,
+            plan.minutes,
+            base=plan.base,
+            progress=self._on_progress,
+            cancel=self.cancel_event.is_set,
+            threads=self.threads,
+            convert=self._convert,
+            overwrite=plan.overwrite,
+        )
 
-    def start(self) -> None:
-        self.thread = threading.Thread(target=self.run, name="FreeMotion teaching", daemon=True)
-        self.thread.start()
+    def describe(self, exc: Exception) -> str:
+        return describe(exc)
 
     def cleanup(self) -> None:
+        """Remove the converted files: core has read them once the run ends (any thread)."""
         if self.tmp is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
             self.tmp = None
-
-
-_job: TeachJob | None = None
-
-
-def running() -> bool:
-    """Whether a teaching run is in progress (converting or teaching)."""
-    return _job is not None and not _job.done.is_set()
-
-
-def _status(context):
-    return context.window_manager.freemotion_teach
-
-
-def _set_status(context, message: str, is_error: bool = False) -> None:
-    status = _status(context)
-    status.message = message
-    status.is_error = is_error
-
-
-def _redraw(context) -> None:
-    for window in context.window_manager.windows:
-        for area in window.screen.areas:
-            if area.type == "VIEW_3D":
-                for region in area.regions:
-                    if region.type == "UI":
-                        region.tag_redraw()
 
 
 def time_left(seconds: float) -> str:
@@ -268,7 +231,7 @@ def summary(report) -> str:
     )
 
 
-class FREEMOTION_OT_teach(bpy.types.Operator):
+class FREEMOTION_OT_teach(jobs.JobOperator, bpy.types.Operator):
     """Teach the model in use the motion files of the library folder, within the minutes given,
     into a new checkpoint that Generate then uses (the preferences' checkpoint is set to it)"""
 
@@ -278,24 +241,9 @@ class FREEMOTION_OT_teach(bpy.types.Operator):
     # again before the end). No REGISTER: redoing the last operation must not start a run.
     bl_options = {"UNDO"}
 
-    _timer = None
-
-    @classmethod
-    def poll(cls, context):
-        from . import operators
-
-        if running():
-            cls.poll_message_set("Teaching is already running")
-            return False
-        if operators.running():
-            cls.poll_message_set("A generation is running")
-            return False
-        return context.scene is not None
-
-    def _fail(self, context, message: str) -> set[str]:
-        self.report({"ERROR"}, message)
-        _set_status(context, message, is_error=True)
-        return {"CANCELLED"}
+    slot, other = TEACHING, GENERATION
+    running_message = "Teaching is already running"
+    other_message = "A generation is running"
 
     def _prepare(self, context) -> TeachPlan | str:
         try:
@@ -309,8 +257,7 @@ class FREEMOTION_OT_teach(bpy.types.Operator):
         if job.error is not None:
             if job.cancelled:
                 message = "Teaching cancelled; nothing was written and the model in use is unchanged."
-                self.report({"WARNING"}, message)
-                _set_status(context, message)
+                self._say(context, message, "WARNING")
                 return {"CANCELLED"}
             return self._fail(context, f"{job.error} The model in use is unchanged.")
         report = job.report
@@ -330,22 +277,17 @@ class FREEMOTION_OT_teach(bpy.types.Operator):
                 print(f"FreeMotion teach: {warning}")
             count = len(report.warnings)
             line += f" ({count} file{'s' * (count != 1)} skipped or suspect: see the system console)"
-            self.report({"WARNING"}, line)
-        else:
-            self.report({"INFO"}, line)
-        _set_status(context, line)
+        self._say(context, line, "WARNING" if report.warnings else "INFO")
         return {"FINISHED"}
 
     def execute(self, context):
         """Synchronous: check, convert the FBX files, teach, apply. Background mode and scripts."""
-        global _job
         plan = self._prepare(context)
         if isinstance(plan, str):
             return self._fail(context, plan)
-        job = TeachJob(plan, preferences.cpu_threads(context))
-        _job = job
+        job = TEACHING.job = TeachJob(plan, preferences.cpu_threads(context))
         try:
-            _set_status(context, "Teaching…")
+            TEACHING.set_status(context, "Teaching…")
             while job.convert_next() is not None:
                 pass
             job.run()
@@ -354,31 +296,22 @@ class FREEMOTION_OT_teach(bpy.types.Operator):
             job.cleanup()
         return self._finish_job(context, job)
 
-    def invoke(self, context, event):
-        global _job
-        if bpy.app.background:
-            return self.execute(context)
-        plan = self._prepare(context)
-        if isinstance(plan, str):
-            return self._fail(context, plan)
-        _job = TeachJob(plan, preferences.cpu_threads(context))
-        status = _status(context)
+    def _launch(self, context, plan: TeachPlan) -> set[str]:
+        job = TEACHING.job = TeachJob(plan, preferences.cpu_threads(context))
+        status = TEACHING.status(context)
         status.running = True
         status.fraction, status.seconds_left = 0.0, plan.minutes * 60.0
-        _set_status(context, f"Reading {len(plan.fbx)} FBX files…" if plan.fbx else "Starting…")
-        wm = context.window_manager
-        wm.progress_begin(0, 1)
-        self._timer = wm.event_timer_add(TIMER_SECONDS, window=context.window)
-        wm.modal_handler_add(self)
+        TEACHING.set_status(context, f"Reading {len(plan.fbx)} FBX files…" if plan.fbx else "Starting…")
+        self._start_modal(context)
         if not plan.fbx:
-            _job.start()
+            job.start()
         return {"RUNNING_MODAL"}
 
     def modal(self, context, event):
-        job = _job
+        job = TEACHING.job
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
-        status = _status(context)
+        status = TEACHING.status(context)
         if job.thread is None:  # still converting FBX files, one per tick
             if job.cancel_event.is_set():
                 job.error, job.cancelled = "Teaching cancelled.", True
@@ -388,7 +321,7 @@ class FREEMOTION_OT_teach(bpy.types.Operator):
                 src = job.convert_next()
                 if src is not None:
                     status.fraction = len(job.converted) / total
-                    _set_status(context, f"Read FBX file {len(job.converted)} of {total}: {src.name}")
+                    TEACHING.set_status(context, f"Read FBX file {len(job.converted)} of {total}: {src.name}")
                 if not job.todo:
                     job.start()
         elif job.progress is not None:
@@ -396,54 +329,31 @@ class FREEMOTION_OT_teach(bpy.types.Operator):
             status.fraction, status.seconds_left = progress.fraction, progress.seconds_left
             if not job.cancel_event.is_set():
                 message = progress.message.strip()
-                _set_status(context, message[:1].upper() + message[1:])
+                TEACHING.set_status(context, message[:1].upper() + message[1:])
         context.window_manager.progress_update(status.fraction)
-        _redraw(context)
+        jobs.redraw_sidebars(context)
         if not job.done.is_set():
             return {"RUNNING_MODAL"}
-        self._end(context)
+        self._end_modal(context)
         return self._finish_job(context, job)
 
-    def _end(self, context) -> None:
-        wm = context.window_manager
-        if self._timer is not None:
-            wm.event_timer_remove(self._timer)
-            self._timer = None
-        wm.progress_end()
-        _status(context).running = False
-        _redraw(context)
-
     def cancel(self, context):
-        """Blender ends the modal operator (file load, window closed): stop the worker too."""
-        if _job is not None:
-            _job.cancel_event.set()
-            if _job.thread is None:
-                _job.done.set()
-                _job.cleanup()
-        self._end(context)
+        """Blender ends the modal operator (file load, window closed): stop the worker too; while
+        the FBX files are still being converted there is none, so the run ends here."""
+        job = TEACHING.job
+        if job is not None and job.thread is None:
+            job.done.set()
+            job.cleanup()
+        super().cancel(context)
 
 
-class FREEMOTION_OT_teach_cancel(bpy.types.Operator):
+class FREEMOTION_OT_teach_cancel(jobs.CancelOperator, bpy.types.Operator):
     """Stop teaching; nothing is written and the model in use stays as it is"""
 
     bl_idname = "freemotion.teach_cancel"
     bl_label = "Cancel"
     bl_options = {"INTERNAL"}
-
-    @classmethod
-    def poll(cls, context):
-        return running() and not _job.cancel_event.is_set()
-
-    def execute(self, context):
-        _job.cancel_event.set()
-        _set_status(context, "Cancelling…")
-        return {"FINISHED"}
+    slot = TEACHING
 
 
 classes = (FREEMOTION_OT_teach, FREEMOTION_OT_teach_cancel)
-
-
-def unregister_jobs() -> None:
-    """Raise the cancel flag of a running run when the add-on is disabled."""
-    if _job is not None:
-        _job.cancel_event.set()

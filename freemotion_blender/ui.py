@@ -19,6 +19,39 @@ def _settings(context):
     return context.scene.freemotion
 
 
+def _draw_status(col, status) -> None:
+    """A run's last message under its buttons (Generate's or Teach's status), red on an error."""
+    if status.message:
+        row = col.row()
+        row.alert = status.is_error
+        row.label(text=status.message, icon="ERROR" if status.is_error else "INFO")
+
+
+class _Sidebar:
+    """Mixin of the panels (first base, before ``bpy.types.Panel``): the FreeMotion tab of the 3D
+    viewport's sidebar."""
+
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "FreeMotion"
+
+
+class _Section(_Sidebar):
+    """Mixin of the main panel's closed-by-default sections (their ``draw`` starts with
+    :func:`_split`)."""
+
+    bl_parent_id = "FREEMOTION_PT_main"
+    bl_options = {"DEFAULT_CLOSED"}
+
+
+def _split(layout):
+    """``layout`` set to draw fields in two columns, labels left, without animation dots. A module
+    function, not a panel method: a draw is also called with a stand-in panel (tests)."""
+    layout.use_property_split = True
+    layout.use_property_decorate = False
+    return layout
+
+
 def rig_status(armature, bone_map_file: str = "", edited: bool = False) -> tuple[str, str]:
     """(text, icon) of the character box's line about its rig: the edited bone map, the bone map
     file it names, or the preset the retargeter detects on it (the detection Generate runs), or
@@ -310,12 +343,9 @@ class FREEMOTION_UL_given(bpy.types.UIList):
         layout.prop(item, "armature", text="", icon="ARMATURE_DATA")
 
 
-class FREEMOTION_PT_main(bpy.types.Panel):
+class FREEMOTION_PT_main(_Sidebar, bpy.types.Panel):
     bl_label = "FreeMotion"
     bl_idname = "FREEMOTION_PT_main"
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "FreeMotion"
 
     def draw(self, context):
         layout = self.layout
@@ -393,10 +423,7 @@ class FREEMOTION_PT_main(bpy.types.Panel):
         if status.running and status.person_count:
             text = f"Character {status.person}/{status.person_count}, step {status.step}/{status.step_count}"
             col.progress(factor=status.fraction(), type="BAR", text=text)
-        if status.message:
-            row = col.row()
-            row.alert = status.is_error
-            row.label(text=status.message, icon="ERROR" if status.is_error else "INFO")
+        _draw_status(col, status)
         row = col.row(align=True)
         row.prop(settings, "in_place")
         row.prop(settings, "extend_frame_range")
@@ -406,19 +433,12 @@ class FREEMOTION_PT_main(bpy.types.Panel):
         row.operator(FREEMOTION_OT_remove_unused_actions.bl_idname, icon="TRASH")
 
 
-class FREEMOTION_PT_crowd(bpy.types.Panel):
+class FREEMOTION_PT_crowd(_Section, bpy.types.Panel):
     bl_label = "Crowd"
     bl_idname = "FREEMOTION_PT_crowd"
-    bl_parent_id = "FREEMOTION_PT_main"
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "FreeMotion"
-    bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
+        layout = _split(self.layout)
         crowd = _settings(context).crowd
         col = layout.column()
         col.prop(crowd, "count")
@@ -447,19 +467,12 @@ class FREEMOTION_PT_crowd(bpy.types.Panel):
         layout.operator("freemotion.crowd_add", icon="COMMUNITY")
 
 
-class FREEMOTION_PT_sampler(bpy.types.Panel):
+class FREEMOTION_PT_sampler(_Section, bpy.types.Panel):
     bl_label = "Sampler"
     bl_idname = "FREEMOTION_PT_sampler"
-    bl_parent_id = "FREEMOTION_PT_main"
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "FreeMotion"
-    bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
+        layout = _split(self.layout)
         sampler = _settings(context).sampler
         col = layout.column()
         for name in properties.SAMPLER_SETTINGS:
@@ -467,19 +480,12 @@ class FREEMOTION_PT_sampler(bpy.types.Panel):
         layout.operator(FREEMOTION_OT_sampler_defaults.bl_idname, icon="LOOP_BACK")
 
 
-class FREEMOTION_PT_library(bpy.types.Panel):
+class FREEMOTION_PT_library(_Section, bpy.types.Panel):
     bl_label = "Library"
     bl_idname = "FREEMOTION_PT_library"
-    bl_parent_id = "FREEMOTION_PT_main"
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "FreeMotion"
-    bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context):
-        layout = self.layout
-        layout.use_property_split = True
-        layout.use_property_decorate = False
+        layout = _split(self.layout)
         settings = _settings(context).library
         status = context.window_manager.freemotion_teach
         col = layout.column()
@@ -499,10 +505,7 @@ class FREEMOTION_PT_library(bpy.types.Panel):
             col.progress(factor=status.fraction, type="BAR", text=text)
         else:
             row.operator(FREEMOTION_OT_teach.bl_idname, icon="EXPERIMENTAL")
-        if status.message:
-            row = col.row()
-            row.alert = status.is_error
-            row.label(text=status.message, icon="ERROR" if status.is_error else "INFO")
+        _draw_status(col, status)
 
 
 classes = (
