@@ -149,6 +149,8 @@ def write_markdown(report: dict, path: Path) -> None:
         ratio = f["taught"]["fid_mean"] / f["base"]["fid_mean"]
         lines += ["", f"FID taught / base: {ratio:.3f} (`python -m core.tools.evaluate --split test "]
         lines[-1] += "--replications 3 --max-clips 64 --no-pairs`, both in one session on the same CPU)."
+    if report.get("notes"):
+        lines += ["", "## What the runs found", "", report["notes"].strip()]
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -163,6 +165,7 @@ def main(argv=None) -> int:
     p.add_argument("--fid", type=Path, nargs=2, default=None, metavar=("BASE_JSON", "TAUGHT_JSON"))
     p.add_argument("--teach-command", default="")
     p.add_argument("--cpu", default="")
+    p.add_argument("--notes", type=Path, default=None, help="a Markdown file of findings to append")
     p.add_argument("--json", type=Path, default=Path("docs/library.json"))
     p.add_argument("--markdown", type=Path, default=Path("docs/LIBRARY.md"))
     args = p.parse_args(argv)
@@ -191,6 +194,7 @@ def main(argv=None) -> int:
         "steps": args.steps,
         "rows": rows,
         "taught": taught_gen.checkpoint.metadata.get("taught"),
+        "notes": args.notes.read_text() if args.notes else "",
     }
     if args.fid:
         report["fid"] = {}
