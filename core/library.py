@@ -27,8 +27,9 @@ import numpy as np
 from . import joint_maps, layout, motion
 from .bvh import BVHError
 from .data.build import implausible_speed, load_positions
-from .data.captions import _third_person
+from .data.captions import _third_person, plural_verb_phrase
 from .scene import InvalidInput
+from .vocabulary import motion_words
 
 SUFFIXES = (".bvh", ".bvh.gz", ".fbx")
 MIN_SECONDS = 1.0  # a clip shorter than this teaches no action
@@ -342,9 +343,8 @@ def read_library(
             other = partners.pop(key)
             n = min(len(c.positions), len(other))
             c.positions, c.partner = c.positions[:n], other[:n]
-            c.interaction_texts = [f"two people {t.split(' ', 2)[-1]}" for t in c.texts[:1]] + [
-                f"two people, one of them: {t}" for t in c.texts[:2]
-            ]
+            c.interaction_texts = [f"two people {plural_verb_phrase(motion_words(c.texts[0]))}"]
+            c.interaction_texts += [f"{t} with another person" for t in c.texts[:2]]
     for (folder, name), _ in partners.items():
         skipped[str((folder / "B" / name).relative_to(root))] = (
             "a B/ take without its A/ take of the same name"

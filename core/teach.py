@@ -37,14 +37,14 @@ from torch.nn.utils import parametrize
 from . import layout, motion
 from . import library as library_module
 from .data.cache import Cache, ClipEntry, Manifest
-from .data.dataset import SingleMotionDataset, collate
+from .data.dataset import PairMotionDataset, SingleMotionDataset, collate
 from .generate import default_checkpoint
 from .model.checkpoint import load_checkpoint, paths, save_checkpoint
 from .model.freemotion import FreeMotion
 from .model.sampler import ddim_sample, guided_denoiser
 from .scene import Cancelled, GenerationError, InvalidInput
 from .text import embed, get_encoder
-from .vocabulary import COMPARED, PERSON, SHOWN, KnownAction, Vocabulary, motion_words
+from .vocabulary import COMPARED, PAIR, PERSON, SHOWN, KnownAction, Vocabulary, motion_words
 
 RANK = 8
 LR = 1e-3
@@ -93,24 +93,31 @@ class LowRank(nn.Module):
         return weight + (self.b @ self.a) * self.scale
 
 
-def _targets(model: FreeMotion) -> list[tuple[nn.Module, str]]:
-    """The generation module's weights that learn a correction (module, parameter name)."""
-    out = [(model.generation.text_embed, "weight")]
-    for block in model.generation.blocks:
-        out.append((block.sa_block.attention, "in_proj_weight"))
-        out.append((block.sa_block.attention.out_proj, "weight"))
-        out.append((block.sa_block.norm.emb_layers[1], "weight"))
-        out.append((block.ffn.linear1, "weight"))
-        out.append((block.ffn.linear2, "weight"))
+def _denoiser_targets(denoiser, conditions: bool) -> list[tuple[nn.Module, str]]:
+    """A denoiser's weights that learn a correction: its text embedding, self-attention (and, for
+    the interaction module, the attention over the other people), feed-forward layers and AdaLN."""
+    out = [(denoiser.text_embed, "weight")]
+    for block in denoiser.blocks:
+        for sa in (block.sa_block, block.condition_sa_block) if conditions else (block.sa_block,):
+            out += [(sa.attention, "in_proj_weight"), (sa.attention.out_proj, "weight")]
+            out.append((sa.norm.emb_layers[1], "weight"))
+        out += [(block.ffn.linear1, "weight"), (block.ffn.linear2, "weight")]
         out.append((block.ffn.norm.emb_layers[1], "weight"))
     return out
 
 
-def add_low_rank(model: FreeMotion, rank: int = RANK) -> list[nn.Parameter]:
+def _targets(model: FreeMotion, pairs: bool = False) -> list[tuple[nn.Module, str]]:
+    """The generation module's targets, and with ``pairs`` the interaction module's (module,
+    parameter name)."""
+    out = _denoiser_targets(model.generation, False)
+    return out + _denoiser_targets(model.interaction, True) if pairs else out
+
+
+def add_low_rank(model: FreeMotion, rank: int = RANK, pairs: bool = False) -> list[nn.Parameter]:
     """Freeze ``model`` and give its targets low-rank corrections; returns what trains."""
     model.requires_grad_(False)
     params = []
-    for module, name in _targets(model):
+    for module, name in _targets(model, pairs):
         lr = LowRank(getattr(module, name).detach(), rank)
         parametrize.register_parametrization(module, name, lr)
         params += [lr.a, lr.b]
@@ -121,8 +128,9 @@ def merged(student: FreeMotion, base: FreeMotion) -> FreeMotion:
     """A copy of ``base`` with ``student``'s corrected weights: an ordinary model again. (Removing
     the parametrizations of a deep copy would break the student: they share its generated class.)"""
     out = copy.deepcopy(base).eval()
+    pairs = parametrize.is_parametrized(student.interaction.text_embed, "weight")
     with torch.no_grad():
-        for (ms, name), (mo, _) in zip(_targets(student), _targets(out), strict=True):
+        for (ms, name), (mo, _) in zip(_targets(student, pairs), _targets(out, pairs), strict=True):
             getattr(mo, name).copy_(getattr(ms, name))
     return out
 
@@ -176,6 +184,20 @@ def library_vocabulary(lib: library_module.Library) -> Vocabulary:
                 source="studio library",
             )
         )
+        pairs = [c for c in clips if c.partner is not None]
+        if pairs:
+            together = list(dict.fromkeys(t for c in pairs for t in c.interaction_texts))
+            actions.append(
+                KnownAction(
+                    name=together[0],
+                    phrasings=together[:SHOWN],
+                    captions=list(dict.fromkeys(motion_words(t) for t in together))[:COMPARED],
+                    clips=len(pairs),
+                    seconds=round(sum(c.seconds for c in pairs), 1),
+                    kind=PAIR,
+                    source="studio library",
+                )
+            )
     return Vocabulary(actions)
 
 
@@ -196,9 +218,32 @@ def _cache(clips: list[tuple[np.ndarray, list[str], str]], normalizer) -> Cache:
     return Cache(np.concatenate(blocks), normalizer, Manifest(clips=entries))
 
 
+def _pair_cache(pairs: list[library_module.LibraryClip], normalizer) -> Cache:
+    """An in-memory dataset of the library's two-person takes (the first person's frame)."""
+    entries, blocks, cursor = [], [], 0
+    for i, c in enumerate(pairs):
+        lead, follow = library_module.features(c)
+        entries.append(
+            ClipEntry(
+                id=f"pair{i}",
+                source=c.action,
+                start=cursor,
+                frames=len(lead),
+                texts=c.texts,
+                partner_start=cursor + len(lead),
+                partner_texts=c.texts,
+                interaction_texts=c.interaction_texts,
+                split="train",
+            )
+        )
+        blocks += [lead.astype(np.float32), follow.astype(np.float32)]
+        cursor += 2 * len(lead)
+    return Cache(np.concatenate(blocks), normalizer, Manifest(clips=entries))
+
+
 def _draw(data, rng, n: int, normalizer):
     data.max_frames = int(rng.integers(CROP[0], CROP[1] + 1))
-    idx = rng.choice(len(data), n, p=data.weights)
+    idx = rng.choice(len(data), n, p=getattr(data, "weights", None))
     return collate([data[int(i)] for i in idx], normalizer)
 
 
@@ -293,10 +338,18 @@ def teach(
         )
         replay += [(f, texts, "replay") for f, (_, texts) in zip(feats, todo, strict=True)]
     old_data = SingleMotionDataset(_cache(replay, normalizer), seed=seed + 1) if replay else None
-    encoder.encode(new_data.all_texts() + (old_data.all_texts() if old_data else []))
+    pairs = [c for c in lib.clips if c.partner is not None]
+    pair_data = None
+    if pairs:  # the interaction module learns them too: each person generated against the other
+        pair_data = PairMotionDataset(_pair_cache(pairs, normalizer), seed=seed + 2, real_fraction=1.0)
+    encoder.encode(
+        new_data.all_texts()
+        + (old_data.all_texts() if old_data else [])
+        + (pair_data.all_texts() if pair_data else [])
+    )
 
     student = copy.deepcopy(model)
-    params = add_low_rank(student, rank)
+    params = add_low_rank(student, rank, pairs=bool(pairs))
     student.set_stage(1)
     student.requires_grad_(False)
     for p in params:
@@ -323,11 +376,17 @@ def teach(
         if n_old:
             parts.append(_draw(old_data, rng, n_old, normalizer))
         loss = 0.0
-        for b in parts:  # two crops of their own lengths; one step over both
+        for b in parts:  # crops of their own lengths; one step over all
             b["text"] = FreeMotion.text_vector(embed(encoder, b.pop("texts"), "cpu"), None)
             b.pop("interactions")
             part, _ = student.training_loss(b, 1, normalizer)
             loss = loss + part * (len(b["motion"]) / BATCH)
+        if pair_data is not None:
+            b = _draw(pair_data, rng, BATCH // 2, normalizer)
+            texts, inter = embed(encoder, b.pop("texts")), embed(encoder, b.pop("interactions"))
+            b["text"] = FreeMotion.text_vector(texts, inter)
+            part, _ = student.training_loss(b, 2, normalizer)
+            loss = loss + part * 0.5
         optim.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(params, 1.0)

@@ -150,3 +150,25 @@ def test_cli_teach(base, lib, tmp_path, capsys):
     assert cli.main(["teach", "--library", str(tmp_path / "no"), "--minutes", "1", "--out", str(out)]) == 1
     with pytest.raises(SystemExit):
         cli.main(["teach", "--library", str(lib), "--minutes", "nan", "--out", str(out)])
+
+
+@pytest.mark.slow
+def test_two_person_takes_teach_the_interaction_module(base, tmp_path):
+    from library_fixtures import body, write_take
+
+    lib = tmp_path / "pairs"
+    for k in range(2):
+        write_take(lib / "Greet" / "A" / f"greet_{k + 1:02d}.bvh", body("arms", 90, k * 0.3))
+        write_take(lib / "Greet" / "B" / f"greet_{k + 1:02d}.bvh", body("walk", 90, k * 0.3))
+    out = tmp_path / "pairs.safetensors"
+    report = teach.teach(lib, out, minutes=0.4, base=base, threads=1)
+    assert report.steps > 0
+    o, n = load_checkpoint(base).model.state_dict(), load_checkpoint(out).model.state_dict()
+    learnt = [
+        k for k in o if k.startswith("interaction.blocks.") and not torch.allclose(o[k], n[k], atol=1e-4)
+    ]
+    assert any("condition_sa_block" in k for k in learnt)
+    assert torch.allclose(o["generation.out.weight"], n["generation.out.weight"], atol=1e-3)
+    actions = load_checkpoint(out).metadata["vocabulary"]["actions"]
+    pair = [a for a in actions if a["kind"] == "pair"]
+    assert pair and pair[0]["name"] == "two people greet" and pair[0]["clips"] == 2
