@@ -166,13 +166,16 @@ def main(argv=None) -> int:
     p.add_argument("--teach-command", default="")
     p.add_argument("--cpu", default="")
     p.add_argument("--notes", type=Path, default=None, help="a Markdown file of findings to append")
+    p.add_argument("--reuse", action="store_true", help="take the judged rows from --json, judge nothing")
     p.add_argument("--json", type=Path, default=Path("docs/library.json"))
     p.add_argument("--markdown", type=Path, default=Path("docs/LIBRARY.md"))
     args = p.parse_args(argv)
     lib = read_library(args.library)
     prompts = action_prompts(lib)
-    rows = []
+    rows = json.loads(args.json.read_text())["rows"] if args.reuse else []
     for label, path in [("base", args.base), *((c.name, c) for c in args.curve), ("taught", args.taught)]:
+        if args.reuse:
+            break
         start = time.time()
         gen = Generator(path)
         minutes = 0.0 if label == "base" else _minutes(path, gen.checkpoint.metadata)
