@@ -40,6 +40,7 @@ from .data.cache import Cache, ClipEntry, Manifest
 from .data.dataset import PairMotionDataset, SingleMotionDataset, collate
 from .generate import default_checkpoint
 from .model.checkpoint import load_checkpoint, paths, save_checkpoint
+from .model.diffusion import q_sample
 from .model.freemotion import FreeMotion
 from .model.sampler import ddim_sample, guided_denoiser
 from .scene import Cancelled, GenerationError, InvalidInput
@@ -247,6 +248,18 @@ def _draw(data, rng, n: int, normalizer):
     return collate([data[int(i)] for i in idx], normalizer)
 
 
+def _distillation(student: FreeMotion, teacher: FreeMotion, batch: dict) -> torch.Tensor:
+    """Mean squared difference of the student's and the frozen base's x0 predictions on the
+    batch's motion noised at random levels: what the base did, matched at every noise level."""
+    x0, mask, text = batch["motion"], batch["mask"].bool(), batch["text"]
+    t = torch.randint(0, teacher.schedule.num_steps, (len(x0),))
+    x_t = q_sample(teacher.schedule, x0, t, torch.randn_like(x0))
+    with torch.no_grad():
+        target = teacher(x_t, t, text, mask)
+    err = ((student(x_t, t, text, mask) - target) ** 2).mean(-1)
+    return (err * mask).sum() / mask.sum()
+
+
 def _write(model, normalizer, encoder_id: str, metadata: dict, out: Path) -> None:
     """Both files under temporary names in ``out``'s folder, then renamed: whole or nothing."""
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -281,6 +294,7 @@ def teach(
     rank: int = RANK,
     lr: float = LR,
     replay_share: float = REPLAY_SHARE,
+    distill: bool = False,
 ) -> TeachReport:
     """Learn the library under ``library`` within ``minutes`` (reading, replay, training and
     writing together) and write the new checkpoint to ``out``. ``snapshot_minutes``: also write
@@ -376,10 +390,13 @@ def teach(
         if n_old:
             parts.append(_draw(old_data, rng, n_old, normalizer))
         loss = 0.0
-        for b in parts:  # crops of their own lengths; one step over all
+        for i, b in enumerate(parts):  # crops of their own lengths; one step over all
             b["text"] = FreeMotion.text_vector(embed(encoder, b.pop("texts"), "cpu"), None)
             b.pop("interactions")
-            part, _ = student.training_loss(b, 1, normalizer)
+            if distill and i == 1:  # the base's own prediction as the target, not its sample
+                part = _distillation(student, model, b)
+            else:
+                part, _ = student.training_loss(b, 1, normalizer)
             loss = loss + part * (len(b["motion"]) / BATCH)
         if pair_data is not None:
             b = _draw(pair_data, rng, BATCH // 2, normalizer)

@@ -172,3 +172,24 @@ def test_two_person_takes_teach_the_interaction_module(base, tmp_path):
     actions = load_checkpoint(out).metadata["vocabulary"]["actions"]
     pair = [a for a in actions if a["kind"] == "pair"]
     assert pair and pair[0]["name"] == "two people greet" and pair[0]["clips"] == 2
+
+
+def test_distillation_is_zero_for_the_base_itself_and_grows_as_it_moves(tiny_checkpoint):
+    base = load_checkpoint(tiny_checkpoint).model.eval()
+    student = copy.deepcopy(base)
+    batch = {
+        "motion": torch.randn(2, 20, 262),
+        "mask": torch.ones(2, 20, dtype=torch.bool),
+        "text": torch.randn(2, 384),
+    }
+    torch.manual_seed(0)
+    assert teach._distillation(student, base, batch).item() == pytest.approx(0.0, abs=1e-10)
+    params = teach.add_low_rank(student)
+    with torch.no_grad():
+        for p in params:
+            p.normal_(0, 0.05)
+    torch.manual_seed(0)
+    loss = teach._distillation(student, base, batch)
+    assert loss.item() > 1e-4
+    loss.backward()
+    assert all(p.grad is not None for p in params)
