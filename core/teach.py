@@ -8,9 +8,12 @@ The user's machine does not have the base model's training data, so nothing here
   never change, and the output layer, which a float32 run wears down fastest (docs/TRAINING.md), is
   not touched at all. At the end the corrections are added into a copy of the base's weights, so
   the result is an ordinary checkpoint of the same architecture.
-* **Replay of the base model's own samples.** Before training, the base model samples its own
+* **The base model's own predictions kept.** Before training, the base model samples its own
   vocabulary (each known action in two phrasings, a few seeds, few DDIM steps); half of every batch
-  is those samples with their texts, so what it did before stays what it is trained to do.
+  is those samples, noised at random levels, and there the student is trained to predict what the
+  frozen base predicts (distillation). Training on the samples as data instead (``distill=False``)
+  forgot more: at 14 minutes one-person FID 106 against the base's 73.5, the bow lost; distilled,
+  81 with the bow kept (docs/LIBRARY.md).
 * The interaction module and the control branch are kept as they are.
 
 The new checkpoint's vocabulary is the base's plus the library's actions. The output is written
@@ -294,7 +297,7 @@ def teach(
     rank: int = RANK,
     lr: float = LR,
     replay_share: float = REPLAY_SHARE,
-    distill: bool = False,
+    distill: bool = True,
 ) -> TeachReport:
     """Learn the library under ``library`` within ``minutes`` (reading, replay, training and
     writing together) and write the new checkpoint to ``out``. ``snapshot_minutes``: also write
@@ -449,7 +452,7 @@ def _metadata(checkpoint, lib, taught: Vocabulary, base_vocabulary: Vocabulary, 
             "motion_seconds": round(sum(c.seconds for c in lib.clips), 1),
             "steps": steps,
             "seconds": round(seconds, 1),
-            "method": f"rank-{RANK} updates of the generation module; half of each batch the base's samples",
+            "method": f"rank-{RANK} updates; half of each batch distilled from the base on its own samples",
         },
     )
     return meta
