@@ -121,3 +121,12 @@ def test_two_person_takes_pair_up_by_name(tmp_path):
     assert clip.interaction_texts and "B/greet_02.bvh" in next(iter(lib.skipped))
     lead, follow = library.features(clip)
     assert lead.shape == follow.shape == (len(clip.positions) - 1, 262) and np.isfinite(follow).all()
+
+
+def test_the_cmu_test_library_is_cut_as_a_studio_keeps_it(shared_data, tmp_path):
+    from core.tools import cmu_library
+
+    made = cmu_library.cut(tmp_path / "lib", shared_data / "cmu")
+    assert len(made) == 25 and all(p.is_symlink() for p in made)
+    names = {p.parent.name for p in made}
+    assert names == {"Dribble", "Swordplay", "Ballet"}

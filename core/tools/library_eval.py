@@ -2,6 +2,7 @@
 it still do what the base did? Measured from the joints, before and after, and written as
 docs/LIBRARY.md (with docs/library.json).
 
+    python -m core.tools.cmu_library --out runs/library     # the 25 CMU takes, as a studio keeps them
     python -m core.tools.library_eval --library runs/library --base core/weights/freemotion_default \\
         --taught runs/taught_28.safetensors [--curve runs/taught_28.4min.safetensors ...] \\
         [--fid runs/fid_default.json runs/fid_taught.json] [--teach-log runs/taught_28.log]
