@@ -173,35 +173,29 @@ def replay_texts(vocabulary: Vocabulary) -> list[tuple[str, list[str]]]:
 # --- the library's vocabulary ---------------------------------------------------------------
 
 
+def _learnt(name: str, texts: list[str], clips: list, kind: str) -> KnownAction:
+    """A vocabulary entry for ``clips`` of the library, described by ``texts``."""
+    texts = list(dict.fromkeys(texts))
+    return KnownAction(
+        name=name,
+        phrasings=texts[:SHOWN],
+        captions=list(dict.fromkeys(motion_words(t) for t in texts))[:COMPARED],
+        clips=len(clips),
+        seconds=round(sum(c.seconds for c in clips), 1),
+        kind=kind,
+        source="studio library",
+    )
+
+
 def library_vocabulary(lib: library_module.Library) -> Vocabulary:
+    """The library's actions, and each two-person action its pairs make."""
     actions = []
     for name, clips in lib.actions().items():
-        texts = list(dict.fromkeys(t for c in clips for t in c.texts))
-        actions.append(
-            KnownAction(
-                name=name,
-                phrasings=texts[:SHOWN],
-                captions=list(dict.fromkeys(motion_words(t) for t in texts))[:COMPARED],
-                clips=len(clips),
-                seconds=round(sum(c.seconds for c in clips), 1),
-                kind=PERSON,
-                source="studio library",
-            )
-        )
+        actions.append(_learnt(name, [t for c in clips for t in c.texts], clips, PERSON))
         pairs = [c for c in clips if c.partner is not None]
         if pairs:
-            together = list(dict.fromkeys(t for c in pairs for t in c.interaction_texts))
-            actions.append(
-                KnownAction(
-                    name=together[0],
-                    phrasings=together[:SHOWN],
-                    captions=list(dict.fromkeys(motion_words(t) for t in together))[:COMPARED],
-                    clips=len(pairs),
-                    seconds=round(sum(c.seconds for c in pairs), 1),
-                    kind=PAIR,
-                    source="studio library",
-                )
-            )
+            together = [t for c in pairs for t in c.interaction_texts]
+            actions.append(_learnt(together[0], together, pairs, PAIR))
     return Vocabulary(actions)
 
 
