@@ -286,7 +286,8 @@ def read_library(
     joint_map = None
     if (root / "joint_map.json").is_file():
         joint_map = joint_maps.load_json(root / "joint_map.json")
-    captions = _sidecar(root)
+    sidecars = {root: _sidecar(root)}  # each folder's captions, read once
+    captions = sidecars[root]
     clips, skipped, warnings = [], {}, {}
     partners: dict[tuple[Path, str], np.ndarray] = {}
     for i, path in enumerate(files):
@@ -323,7 +324,9 @@ def read_library(
         action_words = folder_words or name_words
         texts = _lookup(captions, path)
         if not texts and action_dir != root:
-            texts = _lookup(_sidecar(action_dir), path)
+            if action_dir not in sidecars:
+                sidecars[action_dir] = _sidecar(action_dir)
+            texts = _lookup(sidecars[action_dir], path)
         if not texts:
             texts = phrasings(action_words)
             extra = [w for w in name_words if w not in folder_words]
