@@ -333,6 +333,7 @@ _VERBS = _words(
     flip cartwheel hug greet argue lay hold drop use screw unscrew cast fish read write sing type
     link"""
 )
+VERBS = _VERBS  # read by core.library to caption a studio's take names
 _VERB_NOUNS = _words("walk run jog dribble jump hop turn kick punch step spin leap skip")
 _ADVERB_OF = {
     "slow": "slowly",
