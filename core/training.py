@@ -291,6 +291,13 @@ class Trainer:
         decay = min(self.args.ema, (1 + self.step) / (10 + self.step))
         torch._foreach_lerp_(self.ema_params, self.model_params, 1 - decay)
 
+    def close(self) -> None:
+        """Leave the process group together: a process that exits with the group's threads still
+        running is aborted by the C++ runtime (``terminate called without an active exception``)."""
+        if self.distributed and torch.distributed.is_initialized():
+            torch.distributed.barrier()  # the last to finish (the saver) is waited for
+            torch.distributed.destroy_process_group()
+
     def run(self) -> None:
         """Train to ``--steps`` or ``--minutes``, saving every ``--save-minutes``. A run whose loss
         diverges stops without saving (raises :class:`Diverged`): the last state saved before

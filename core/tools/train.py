@@ -17,11 +17,14 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
+    trainer = Trainer(args)
     try:
-        Trainer(args).run()
+        trainer.run()
     except Diverged as e:
         print(f"error: {e}", file=sys.stderr, flush=True)
         return 1
+    finally:
+        trainer.close()
     return 0
 
 
