@@ -243,6 +243,7 @@ class Generator:
         neighbours: list[np.ndarray] | None = None,
         prefix: np.ndarray | None = None,
         reach: float = 0.0,
+        apart: list[float] | None = None,
     ) -> np.ndarray:
         """``conditions`` are the people the interaction module reads; ``neighbours`` (default:
         the same) the people personal space keeps this one away from (and, with a ``reach``, near
@@ -284,7 +285,7 @@ class Generator:
         noise = torch.randn(1, T, layout.FEATURE_DIM, generator=gen)
         steer = signal if settings.explicit_control else None
         others = conditions if neighbours is None else neighbours
-        spacing = Spacing.from_features(others, T, settings.min_distance, reach)
+        spacing = Spacing.from_features(others, T, settings.min_distance if apart is None else apart, reach)
         guidance = None
         if steer is not None or spacing is not None:
             guidance = explicit_guidance(
@@ -413,20 +414,36 @@ class Generator:
                 near = spec.placement is None  # a placed person is not pulled off its place (core.partners)
                 if ground is not None:
                     signal = control_signal(ground[:first])
+                # Someone this person interacts with: sampled in its own frame, in front of them
+                # and facing them (core.partners); earlier people are read in that frame.
+                kind = None
+                if generated and near and ground is None and not approach.approaches(spec.text):
+                    kind = partners.interaction(f"{spec.text} {request.interaction_text}")
+                apart = partners.personal_space(kind, len(generated), s.min_distance)
+                into = (np.eye(3), np.zeros(3))
+                if kind is not None:
+                    clearance = max(s.min_distance, partners.CLEARANCE)
+                    into = partners.facing_frame(generated[0], generated[1:], kind.distance, clearance)
                 feats = self._sample_mirrored(
                     first,
                     spec.text,
                     request,
-                    [generated[i] for i in chosen],
-                    generated,
+                    [motion.rigid(generated[i], *into) for i in chosen],
+                    [motion.rigid(g, *into) for g in generated],
                     signal,
                     seed,
                     on_step,
                     near=near,
+                    apart=apart,
                 )
+                if kind is not None:  # where the interaction has it start, whatever the model drew
+                    (feats,) = motion.recanonicalize(feats)
+                    feats = motion.rigid(feats, into[0].T, -into[0].T @ into[1])
                 for j, frames in enumerate(more, 1):
                     own, own_seed = Action(spec.text, frames), seed + 15485863 * j
-                    feats = self._continue(feats, own, generated, request, own_seed, ground, on_step, near)
+                    feats = self._continue(
+                        feats, own, generated, request, own_seed, ground, on_step, near, apart
+                    )
                 if k == 0 and not given and signal is None:
                     # Person 1 starts exactly at its placement (the world origin of the scene) and
                     # later people read it in its canonical frame, as in the training pairs.
@@ -438,12 +455,12 @@ class Generator:
                     feats = approach.arrive(feats, generated[-1])
                 for i, action in enumerate(spec.then, 1):
                     feats = self._continue(
-                        feats, action, generated, request, seed + 104729 * i, ground, on_step, near
+                        feats, action, generated, request, seed + 104729 * i, ground, on_step, near, apart
                     )
                 steered = ground is not None and (s.explicit_control or self._reads_hints(s))
                 if generated and not steered:  # a path that is followed stays as it is
                     reach = partners.reach(f"{spec.text} {request.interaction_text}") if near else 0.0
-                    feats = self._kept_apart(feats, generated, s.min_distance, reach)
+                    feats = self._kept_apart(feats, generated, apart, reach)
                 generated.append(feats)
         out = [
             self._to_world(f, spec.text, R_world, t_world, s.plant_feet)
@@ -454,7 +471,18 @@ class Generator:
         return out
 
     def _sample_mirrored(
-        self, frames, text, request, conditions, neighbours, signal, seed, on_step, prefix=None, near=True
+        self,
+        frames,
+        text,
+        request,
+        conditions,
+        neighbours,
+        signal,
+        seed,
+        on_step,
+        prefix=None,
+        near=True,
+        apart=None,
     ) -> np.ndarray:
         """One clip; a prompt that leads with "left" is sampled as the mirror image of the whole
         request (prompt, conditions, path, prefix) and mirrored back (see leads_with_left). With
@@ -481,10 +509,13 @@ class Generator:
             neighbours,
             prefix,
             reach,
+            apart,
         )
         return motion.mirror_features(feats) if flip else feats
 
-    def _continue(self, feats, action, earlier, request, seed, ground, on_step, near=True) -> np.ndarray:
+    def _continue(
+        self, feats, action, earlier, request, seed, ground, on_step, near=True, apart=None
+    ) -> np.ndarray:
         """``feats`` followed by ``action``: a clip that starts with their last frames (held), in
         the canonical frame of its own first frame (core.sequence)."""
         lo, frames = len(feats) - sequence.OVERLAP, sequence.OVERLAP + action.frames
@@ -511,12 +542,13 @@ class Generator:
             on_step,
             prefix=motion.rigid(prefix, R, t),
             near=near,
+            apart=apart,
         )
         out = sequence.ease_in(out, move_pelvis=signal is None)
         return np.concatenate([feats, motion.rigid(out, R.T, -R.T @ t)[sequence.OVERLAP :]])
 
     def _kept_apart(
-        self, feats: np.ndarray, others: list[np.ndarray], distance: float, reach: float = 0.0
+        self, feats: np.ndarray, others: list[np.ndarray], distance, reach: float = 0.0
     ) -> np.ndarray:
         """Personal space once more over the whole person: during sampling it was kept where the
         model put the person (a placement or an approach moves it afterwards) and within one clip

@@ -1,4 +1,22 @@
-"""People whose text says they are together stay within reach of someone.
+"""People whose texts say they interact start facing each other, and stay within reach.
+
+**Facing each other.** The generation module draws every person from its own canonical frame: the
+first frame at the origin, facing +Z. A later person sampled in the first one's frame therefore
+starts facing where the first one faces, and the interaction module's injections do not turn it
+round: conditioned on the real lead of a salsa pair, with the pair's own captions, the generated
+follower faced the lead's way (median dot of their facings +0.80; the real followers -0.57) and
+sometimes stood inside it. So a person whose texts name an interaction with someone
+(``INTERACTIONS``) is sampled in its own canonical frame, placed where that interaction has people
+stand: in front of its partner (the person generated just before it), facing it, at the
+interaction's distance; the earlier people are read in that frame, which is how half of the
+training pairs were drawn (the generated person defining the frame).
+
+Distances: the dance's is the real salsa pairs' mean pelvis distance (0.90 m, the dataset cache);
+the others follow Hall's proxemics (The Hidden Dimension, 1966): conversation at personal distance
+(0.76-1.22 m, far phase), a greeting at arm's length to the near social distance, a handshake and a
+hug within reach.
+
+**Within reach.**
 
 The interaction module keeps a salsa follower near its lead only loosely: it learnt partner
 dances from twelve real pairs, and over a 10 s dance a follower wandered 2-3 m off in some seeds
@@ -11,7 +29,14 @@ last steps, as the push that keeps people apart.
 
 from __future__ import annotations
 
+import math
 import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import motion
+from .rotations import heading_of, y_rotation
 
 REACH = 1.5  # metres between pelvises on the ground (real salsa pairs pass it on 5-20 % of frames)
 _TOGETHER = re.compile(
@@ -37,4 +62,99 @@ def together(text: str) -> bool:
 
 def reach(text: str) -> float:
     """The distance a person of ``text`` keeps within of the nearest earlier person; 0: none."""
+    kind = interaction(text)
+    if kind is not None:
+        return kind.reach
     return REACH if together(text) else 0.0
+
+
+@dataclass(frozen=True)
+class Interaction:
+    name: str
+    pattern: re.Pattern
+    distance: float  # metres between pelvises where they start, facing each other
+    reach: float  # metres they keep within of each other (core.model.control.Spacing)
+    touch: bool  # their bodies meet: personal space keeps only the bodies apart (``TOUCH_M``)
+
+
+def _words(*alternatives: str) -> re.Pattern:
+    return re.compile(r"\b(?:" + "|".join(alternatives) + r")\b", re.IGNORECASE)
+
+
+TOUCH_M = 0.25  # pelvises of partners that touch: two torsos (0.12 m capsules) just meeting
+# name, words, distance, reach, touch
+_TABLE = (
+    ("hug", (r"hug(?:s|ged|ging)?", r"embrac(?:e|es|ed|ing)", r"cuddl\w*"), 0.45, 0.8, True),
+    (
+        "dance",
+        (r"salsa", r"tango", r"waltz\w*", r"ballroom", r"(?:lead|follow)(?:s|er|ing)?(?: dancer)?",
+         r"danc\w* (?:\w+ )?(?:together|with (?:a|their|his|her) partner)"),
+        0.9, 1.5, True,
+    ),
+    ("shake hands", (r"shak\w* hands?", r"handshake", r"high[ -]fives?", r"fist bump\w*"), 0.8, 1.2, True),
+    (
+        "spar",
+        (r"spar(?:s|red|ring)?", r"fight\w* each other", r"box(?:es|ing)? (?:each other|with)", r"fenc\w*"),
+        1.2, 2.0, False,
+    ),
+    (
+        "conversation",
+        (r"conversation", r"talk\w*", r"chat\w*", r"argu\w*", r"discuss\w*", r"listen\w*",
+         r"speak\w* (?:to|with)", r"quarrel\w*", r"debat\w*"),
+        1.1, 1.8, False,
+    ),
+    (
+        "greeting",
+        (r"greet\w*", r"waves? (?:back|hello|to (?:each other|them|him|her))", r"say\w* hello", r"bows? to",
+         r"welcom\w*"),
+        1.3, 2.2, False,
+    ),
+)  # fmt: skip
+INTERACTIONS = tuple(Interaction(name, _words(*w), d, r, t) for name, w, d, r, t in _TABLE)
+
+
+def interaction(text: str) -> Interaction | None:
+    """The first interaction of ``INTERACTIONS`` a text names, or None."""
+    for kind in INTERACTIONS:
+        if kind.pattern.search(text):
+            return kind
+    return None
+
+
+CLEARANCE = 0.8  # metres a partner's spot keeps from everyone else there
+
+
+def personal_space(kind: Interaction | None, earlier: int, distance: float) -> list[float]:
+    """The pelvis distance a person keeps from each earlier person: ``distance`` from strangers;
+    from the partner (the first person) ``TOUCH_M`` where their interaction touches."""
+    out = [float(distance)] * earlier
+    if kind is not None and kind.touch and earlier and distance > 0:
+        out[0] = min(TOUCH_M, float(distance))
+    return out
+
+
+BEARINGS = tuple(math.radians(a) for a in (0, 30, -30, 60, -60, 90, -90, 135, -135, 180))
+
+
+def facing_frame(
+    partner: np.ndarray, others: list[np.ndarray], distance: float, clearance: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(R, t) of x -> R x + t into the canonical frame of a person who starts ``distance`` in
+    front of ``partner``'s first frame (features), facing it: straight in front, else the first
+    bearing round the partner that no one of ``others`` comes within ``clearance`` of."""
+    first = motion.positions_from_features(partner[:1])[0]
+    at = first[0, [0, 2]]
+    ahead = heading_of(motion.facing(first))
+    paths = [motion.positions_from_features(o)[:, 0, [0, 2]] for o in others]
+    spot = None
+    for bearing in BEARINGS:
+        angle = ahead + bearing
+        candidate = at + distance * np.array([math.sin(angle), math.cos(angle)])
+        if all(np.linalg.norm(q - candidate, axis=-1).min() >= clearance for q in paths):
+            spot = candidate
+            break
+    if spot is None:
+        spot = at + distance * np.array([math.sin(ahead), math.cos(ahead)])
+    look = at - spot
+    R = y_rotation(-math.atan2(look[0], look[1]))
+    return R, -R @ np.array([spot[0], 0.0, spot[1]])

@@ -160,20 +160,22 @@ def facing_step(
 class Spacing:
     """Keep a person's pelvis at least ``distance`` metres (on the ground) from other people's and,
     with a ``reach`` above 0, at most ``reach`` from the nearest of them: their pelvis paths
-    ``others`` [P, T, 2] (x, z), ``valid`` [P, T] where they exist."""
+    ``others`` [P, T, 2] (x, z), ``valid`` [P, T] where they exist. ``distance`` is one figure or
+    one per other person (a partner who touches may come nearer than a stranger)."""
 
     others: torch.Tensor
     valid: torch.Tensor
-    distance: float
+    distance: float | torch.Tensor
     reach: float = 0.0
 
     @classmethod
     def from_features(
-        cls, people: list[np.ndarray], frames: int, distance: float, reach: float = 0.0
+        cls, people: list[np.ndarray], frames: int, distance, reach: float = 0.0
     ) -> Spacing | None:
         """From other people's (denormalised) features [T_j, 262]; None when there is nothing to keep
         (a ``distance`` of 0 leaves people where the model puts them: no reach either)."""
-        if distance <= 0 or not people:
+        per = np.broadcast_to(np.asarray(distance, dtype=np.float64), (len(people),))
+        if not people or per.max() <= 0:
             return None
         others = torch.zeros(len(people), frames, 2)
         valid = torch.zeros(len(people), frames, dtype=torch.bool)
@@ -182,7 +184,8 @@ class Spacing:
             pelvis = np.asarray(feats[:n, layout.POSITIONS]).reshape(n, 22, 3)[:, 0, [0, 2]]
             others[j, :n] = torch.as_tensor(pelvis, dtype=torch.float32)
             valid[j, :n] = True
-        return cls(others, valid, float(distance), float(max(reach, 0.0)))
+        d = float(per[0]) if np.ndim(distance) == 0 else torch.tensor(per, dtype=torch.float32)[:, None, None]
+        return cls(others, valid, d, float(max(reach, 0.0)))
 
 
 def bumps(frames: int, sigma: float) -> torch.Tensor:

@@ -39,7 +39,9 @@ class Scene:
 
 
 SCENES = {
-    "salsa": Scene(("the lead dances salsa", "the follower dances salsa"), "two people dance salsa together", 10),
+    "salsa": Scene(
+        ("the lead dances salsa", "the follower dances salsa"), "two people dance salsa together", 10
+    ),
     "greeting": Scene(("a person waves hello", "a person waves back"), "two people greet each other", 4),
     "conversation": Scene(("a man talks", "a woman listens"), "two people have a conversation", 6),
     "argument": Scene(("a man argues angrily", "a woman argues back"), "two people have an argument", 6),
@@ -51,7 +53,9 @@ SCENES = {
         4,
         partners=False,
     ),
-    "crowd of 32": Scene(tuple(("a person walks forward", "a person waves")[i % 2] for i in range(32)), "", 3, False),
+    "crowd of 32": Scene(
+        tuple(("a person walks forward", "a person waves")[i % 2] for i in range(32)), "", 3, False
+    ),
 }  # fmt: skip
 
 # Per scene: (figure, lowest, highest) on the pooled figures of the first two people (all pairs for
@@ -88,7 +92,8 @@ def measure_scene(gen: Generator, name: str, scene: Scene, seeds: int, steps: in
             extra["bows"] += int(gestures.bows(pos[2]))
         if len(pos) > 4:  # a crowd: the share of frames each pair spends overlapping
             d = np.linalg.norm(
-                np.stack(pos)[:, None, :, PELVIS, :][..., [0, 2]] - np.stack(pos)[None, :, :, PELVIS, :][..., [0, 2]],
+                np.stack(pos)[:, None, :, PELVIS, :][..., [0, 2]]
+                - np.stack(pos)[None, :, :, PELVIS, :][..., [0, 2]],
                 axis=-1,
             )
             share = (d < OVERLAP_M).mean(-1)
@@ -126,8 +131,8 @@ def report(results: dict, reference: dict | None) -> str:
     lines += ["", "| scene | goal | value | met |", "|---|---|---|---|"]
     for name, r in results.items():
         for g in r["goals"]:
-            v = g["value"]
-            lines.append(f"| {name} | {g['figure']} in [{g['low']:g}, {g['high']:g}] | {v:.3g} | {'yes' if g['met'] else 'no'} |")
+            span, met = f"[{g['low']:g}, {g['high']:g}]", "yes" if g["met"] else "no"
+            lines.append(f"| {name} | {g['figure']} in {span} | {g['value']:.3g} | {met} |")
     return "\n".join(lines)
 
 
@@ -146,7 +151,9 @@ def main(argv=None) -> int:
 
         torch.set_num_threads(args.threads)
     gen = Generator(args.checkpoint or default_checkpoint())
-    reference = relations.reference(Cache.load(args.cache)) if (args.cache / "manifest.json").exists() else None
+    reference = (
+        relations.reference(Cache.load(args.cache)) if (args.cache / "manifest.json").exists() else None
+    )
     results = {}
     for name in args.scenes:
         results[name] = measure_scene(gen, name, SCENES[name], args.seeds, args.steps)
