@@ -178,3 +178,18 @@ def top_height(triangles: np.ndarray, xy: np.ndarray, floor: np.ndarray) -> np.n
     covers = ok & (s >= -1e-9) & (t >= -1e-9) & (s + t <= 1 + 1e-9)
     z = a[..., 2] + s * (b - a)[..., 2] + t * (c - a)[..., 2]
     return np.where(covers, z, -np.inf).max(axis=0).clip(min=floor)
+
+
+FEW = 4  # more unplaced people than this are spread out (unplaced_spots)
+UNPLACED_SPACING = 1.5  # metres between the start points of a spread crowd
+
+
+def unplaced_spots(count: int, seed: int, spacing: float = UNPLACED_SPACING) -> np.ndarray:
+    """[count, 2] start points for people nobody placed, the first at the origin: a scatter as
+    *Add Crowd* lays one out, in a circle sized for ``spacing`` between neighbours. Without it
+    a scene of many unplaced people starts them all where the model starts a person (32 people,
+    3 s: 26 of 496 pairs within 0.3 m for more than a tenth of the clip)."""
+    radius = max(spacing, 0.75 * spacing * math.sqrt(count))
+    lay = CrowdLayout(count, "scatter", "circle", (radius, radius), spacing, seed=seed)
+    points = positions(lay)
+    return points - points[0]

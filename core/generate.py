@@ -9,6 +9,7 @@ the world by person 1's placement.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import re
 import threading
 from pathlib import Path
@@ -16,7 +17,19 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from . import abreast, approach, floor, layout, motion, partners, planting, proportions, sequence
+from . import (
+    abreast,
+    approach,
+    crowd,
+    floor,
+    hand_contact,
+    layout,
+    motion,
+    partners,
+    planting,
+    proportions,
+    sequence,
+)
 from .conditioning import nearest_people, pelvis_ground
 from .model.checkpoint import Checkpoint, load_checkpoint
 from .model.control import (
@@ -104,6 +117,28 @@ def path_speed(path: np.ndarray) -> float:
         return 0.0
     step = np.linalg.norm(np.diff(path[frames], axis=0), axis=1) / np.diff(frames)
     return float(step.max() * layout.FPS)
+
+
+def _spread_unplaced(request: SceneRequest) -> SceneRequest:
+    """A scene of more than a few people that nobody placed, with no path, relation or given
+    person to place them by: each started where *Add Crowd* would start it (core.crowd), facing
+    the first one's way."""
+    people = request.people
+    if len(people) <= crowd.FEW or request.given:
+        return request
+    if any(p.placement is not None or p.path is not None for p in people[1:]):
+        return request
+    for p in people[1:]:
+        text = f"{p.text} {request.interaction_text}"
+        if partners.interaction(text) or abreast.side_by_side(text) or approach.approaches(p.text):
+            return request
+    first = people[0].placement or Placement()
+    spots = crowd.unplaced_spots(len(people), request.settings.seed)
+    R = y_rotation(first.heading)[[0, 2]][:, [0, 2]]  # the first one's (x, z) axes in the world
+    spread = [people[0]]
+    for spec, (x, z) in zip(people[1:], spots[1:] @ R.T, strict=True):
+        spread.append(dataclasses.replace(spec, placement=Placement(first.x + x, first.z + z, first.heading)))
+    return dataclasses.replace(request, people=spread)
 
 
 def validate(request: SceneRequest) -> None:
@@ -244,6 +279,7 @@ class Generator:
         prefix: np.ndarray | None = None,
         reach: float = 0.0,
         apart: list[float] | None = None,
+        own: torch.Tensor | None = None,
     ) -> np.ndarray:
         """``conditions`` are the people the interaction module reads; ``neighbours`` (default:
         the same) the people personal space keeps this one away from (and, with a ``reach``, near
@@ -252,6 +288,8 @@ class Generator:
         T = frames
         mask = torch.ones(1, T, dtype=torch.bool)
         kwargs = {"mask": mask, "cond": None, "cond_mask": None}
+        if own is not None:  # the generation module reads the person's own text (core.model.freemotion)
+            kwargs["individual"] = own
         if conditions:
             cond = torch.zeros(1, len(conditions), T, layout.FEATURE_DIM)
             cond_mask = torch.zeros(1, len(conditions), T, dtype=torch.bool)
@@ -361,6 +399,7 @@ class Generator:
 
     def _generate_valid(self, request: SceneRequest, progress, cancel) -> list[PersonMotion]:
         """:meth:`generate` of a request :func:`validate` has accepted."""
+        request = _spread_unplaced(request)
         s = request.settings
         people = request.people
         flags = self.prompt_warnings(request)
@@ -379,6 +418,7 @@ class Generator:
             generated = []
         placed_alone = 0 if given else 1  # people whose placement moves only themselves
         followers = 0  # later people given a place beside the first one (core.abreast)
+        kinds = []  # the interaction each person has with the first one (core.partners), or None
         with self.lock:
             for k, spec in enumerate(people):
 
@@ -462,6 +502,11 @@ class Generator:
                     reach = partners.reach(f"{spec.text} {request.interaction_text}") if near else 0.0
                     feats = self._kept_apart(feats, generated, apart, reach)
                 generated.append(feats)
+                kinds.append(kind)
+            if not given:  # the hands of partners who hold them meet (core.hand_contact)
+                for k, kind in enumerate(kinds):
+                    if kind is not None and k > 0:
+                        generated[0], generated[k] = hand_contact.join(generated[0], generated[k], kind.name)
         out = [
             self._to_world(f, spec.text, R_world, t_world, s.plant_feet)
             for f, spec in zip(generated[len(given) :], people, strict=True)
@@ -498,6 +543,9 @@ class Generator:
             prefix = motion.mirror_features(prefix) if prefix is not None else None
             if signal is not None:
                 signal.targets = signal.targets * torch.tensor([-1.0, 1.0])
+        own = None
+        if s.own_text_to_generation and interaction.strip():
+            own = self.encoder.encode([text.strip()])
         feats = self._sample_person(
             frames,
             self._text(text, interaction),
@@ -510,6 +558,7 @@ class Generator:
             prefix,
             reach,
             apart,
+            own,
         )
         return motion.mirror_features(feats) if flip else feats
 

@@ -91,7 +91,7 @@ _TABLE = (
          r"danc\w* (?:\w+ )?(?:together|with (?:a|their|his|her) partner)"),
         0.9, 1.5, True,
     ),
-    ("shake hands", (r"shak\w* hands?", r"handshake", r"high[ -]fives?", r"fist bump\w*"), 0.8, 1.2, True),
+    ("shake hands", (r"shak\w* hands?", r"handshake", r"high[ -]fives?", r"fist bump\w*"), 0.75, 1.2, True),
     (
         "spar",
         (r"spar(?:s|red|ring)?", r"fight\w* each other", r"box(?:es|ing)? (?:each other|with)", r"fenc\w*"),
@@ -113,8 +113,18 @@ _TABLE = (
 INTERACTIONS = tuple(Interaction(name, _words(*w), d, r, t) for name, w, d, r, t in _TABLE)
 
 
+_ALONE = re.compile(
+    r"\b(?:alone|solo|on (?:his|her|their) own|by (?:him|her|them)sel(?:f|ves)"
+    r"|without (?:a |an |any |their |his |her )?partners?)\b",
+    re.IGNORECASE,
+)
+
+
 def interaction(text: str) -> Interaction | None:
-    """The first interaction of ``INTERACTIONS`` a text names, or None."""
+    """The first interaction of ``INTERACTIONS`` a text names ("two people dance salsa together",
+    "a woman listens"), or None (also for one who does it alone: "dances salsa without a partner")."""
+    if _ALONE.search(text):
+        return None
     for kind in INTERACTIONS:
         if kind.pattern.search(text):
             return kind

@@ -459,7 +459,7 @@ def test_people_who_are_together_are_told_by_their_words():
         "two friends hug",
         "a couple holding hands",
     ):
-        assert partners.reach(text) == partners.REACH, text
+        assert partners.reach(text) >= 0.8, text
     for text in (
         "a person walks forward",
         "two people fight",

@@ -63,7 +63,17 @@ class FreeMotion(nn.Module):
         return individual if interaction is None else individual + interaction
 
     def forward(
-        self, x, t, text, mask, cond=None, cond_mask=None, hint=None, hint_mask=None, gate_hints=True
+        self,
+        x,
+        t,
+        text,
+        mask,
+        cond=None,
+        cond_mask=None,
+        hint=None,
+        hint_mask=None,
+        gate_hints=True,
+        individual=None,
     ) -> torch.Tensor:
         """Predicted x0 [B,T,262] for noisy x [B,T,262] at t [B], given text [B,text_dim], mask [B,T],
         optionally clean condition people cond [B,P,T,262] with cond_mask [B,P,T], and optionally a
@@ -79,7 +89,8 @@ class FreeMotion(nn.Module):
             spatial = self.spatial_injections(x, t, text, mask, hint, hint_mask, gate_hints)
             if spatial is not None:
                 injections = spatial if injections is None else [a + b for a, b in zip(injections, spatial)]
-        return self.generation(x, t, text, mask, injections=injections)
+        own = text if individual is None else individual
+        return self.generation(x, t, own, mask, injections=injections)
 
     def spatial_injections(self, x, t, text, mask, hint, hint_mask, gate=True):
         """The control branch's per-block additions [[B,N,D]] (per token) (None when no sample is controlled).

@@ -110,6 +110,10 @@ def guided_denoiser(
     """
     text2 = torch.cat([text, torch.zeros_like(text)])
     conditioning2 = {k: _doubled(v) for k, v in conditioning.items()}
+    if conditioning.get("individual") is not None:  # a text too: none in the unconditional half
+        conditioning2["individual"] = torch.cat(
+            [conditioning["individual"], torch.zeros_like(conditioning["individual"])]
+        )
     mask = conditioning.get("mask")
 
     def denoise(x, t):
@@ -126,9 +130,13 @@ def guided_denoiser_unbatched(
     zeros = torch.zeros_like(text)
     mask = conditioning.get("mask")
 
+    bare = dict(conditioning)
+    if bare.get("individual") is not None:
+        bare["individual"] = torch.zeros_like(bare["individual"])
+
     def denoise(x, t):
         cond = model(x, t, text, **conditioning)
-        uncond = model(x, t, zeros, **conditioning)
+        uncond = model(x, t, zeros, **bare)
         return _guided(cond, uncond, scale, smoothing, mask)
 
     return denoise
