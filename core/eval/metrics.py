@@ -532,7 +532,8 @@ def physical_metrics(scenes: list[list[np.ndarray]]) -> dict[str, float]:
     """Physical plausibility of scenes, each a list of one joint array [F, 22, 3] per person.
 
     Foot skating, floating and ground penetration are averaged over every person of every scene;
-    interpenetration over every pair of people within a scene (absent for one-person scenes).
+    interpenetration over every pair of people within a scene (absent for one-person scenes), and
+    the first two people's relation (core.eval.relations.scene_relations) over the scenes.
     """
     per_person = {"foot_skating": [], "floating": [], "penetration": []}
     inter = []
@@ -548,5 +549,8 @@ def physical_metrics(scenes: list[list[np.ndarray]]) -> dict[str, float]:
     out = {k: float(np.mean(v)) for k, v in per_person.items() if v}
     if inter:
         out["interpenetration"] = float(np.mean(inter))
+        from .relations import scene_relations  # it measures bodies with this module's capsules
+
+        out.update(scene_relations(scenes))
     out.update(integrity.body_means([p for people in scenes for p in people]))
     return out

@@ -80,6 +80,15 @@ PHYSICAL_COLUMNS = [
 ]
 
 
+RELATION_COLUMNS = [
+    Column("facing_each_other", "Facing each other"),
+    Column("hand_contact", "Hands within 15 cm"),
+    Column("pair_distance_m", "Pelvis distance (m)"),
+    Column("pair_within_0_5m", "Within 0.5 m"),
+    Column("pair_inside", "Inside each other ↓"),
+]
+
+
 def gen_frames(sample: Sample) -> int:
     """Frames to ask for so the features have the real clip's length (features lose one frame)."""
     return int(np.clip(len(sample.motion) + 1, generate.MIN_FRAMES, generate.MAX_FRAMES))
@@ -267,6 +276,15 @@ def build_report(result: PaperResult) -> str:
         markdown_table(
             pick([REAL_SINGLE, GEN_SINGLE, REAL_PAIR, GEN_PAIR, ABL_DROPPED, GEN_THREE]), PHYSICAL_COLUMNS
         ),
+        "",
+        "## How the two people relate",
+        "",
+        "Shares of frames in which both face each other (within 45°), a hand of each is within 15 cm "
+        "of the other's, the pelvises are within 0.5 m, and the bodies' capsules overlap by more than "
+        "5 cm; the mean pelvis distance (core.eval.relations). The real rows are the test pairs "
+        "themselves: the salsa test pair and the synthetic arrangements.",
+        "",
+        markdown_table(pick([REAL_PAIR, GEN_PAIR, ABL_DROPPED]), RELATION_COLUMNS),
         "",
         "## Evaluator accuracy (held-out, from its card)",
         "",

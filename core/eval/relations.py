@@ -127,6 +127,25 @@ def reference(cache: Cache) -> dict:
     return {"pairs": rows, "test": pooled(test), "all": pooled(list(rows.values()))}
 
 
+# The figures an evaluation row carries (core.eval.paper), of each scene's first two people
+ROW_KEYS = {
+    "facing_each_other": "facing_each_other",
+    "hand_contact": "hand_contact",
+    "pair_distance_m": "distance_mean_m",
+    "pair_within_0_5m": "within_0_5m",
+    "pair_inside": "inside_each_other",
+}
+
+
+def scene_relations(scenes: list[list[np.ndarray]]) -> dict[str, float]:
+    """The first two people's relation pooled over scenes of two or more (empty for none)."""
+    rows = [relation(people[0], people[1]) for people in scenes if len(people) >= 2]
+    if not rows:
+        return {}
+    pool = pooled(rows)
+    return {key: pool[name] for key, name in ROW_KEYS.items()}
+
+
 SHOWN = (
     ("facing_each_other", "facing each other", "{:.0%}"),
     ("hand_contact", "hands within 15 cm", "{:.0%}"),

@@ -24,11 +24,12 @@ from pathlib import Path
 import numpy as np
 
 from .. import integrity, layout
-from ..eval import metrics
+from ..eval import metrics, relations
 from ..generate import Generator, default_checkpoint
 from ..motion import facing
 from ..rotations import heading_of
 from ..scene import PersonSpec, Placement, SamplerSettings, SceneRequest
+from . import relations as relations_tool
 
 REPO = Path(__file__).resolve().parents[2]
 WALK = "a person walks forward"
@@ -141,7 +142,9 @@ def scene_case(gen: Generator, settings: SamplerSettings, name: str) -> dict:
         ]
         result = gen.generate(SceneRequest(people, "two people dance salsa together", settings))
         d = integrity.pelvis_distance(result[0].positions, result[1].positions)
+        rel = relations.relation(result[0].positions, result[1].positions)
         out = {"mean_distance": round(float(d.mean()), 3), "min_distance": round(float(d.min()), 3)}
+        out.update({k: round(rel[k], 3) for k in ("facing_each_other", "hand_contact", "inside_each_other")})
         checks = {"distance": SALSA[0] <= d.mean() <= SALSA[1]}
     elif name == "walk over":
         people = [PersonSpec("a person stands still", 150), PersonSpec("a person walks over to them", 150)]
@@ -250,6 +253,14 @@ def report(result: dict) -> str:
             lines.append(f"| {name} | {seed} | {feature} | {bodies} | {failed} |")
     total = [ok for runs in result["cases"].values() for r in runs for ok in r["checks"].values()]
     lines += ["", f"{sum(total)} of {len(total)} checks pass.", ""]
+    for title, rel in result.get("relations", {}).items():
+        lines += [
+            f"## How people relate: {title}",
+            "",
+            f"`python -m core.tools.relations` ({rel['source']}).",
+            "",
+        ]
+        lines += relations_tool.report(rel["results"], rel.get("reference")).splitlines()[2:] + [""]
     return "\n".join(lines)
 
 
@@ -274,11 +285,25 @@ def main(argv=None) -> int:
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", type=Path, default=REPO / "docs" / "BODY.md")
     p.add_argument("--json", type=Path, help="default: body.json beside --out")
+    p.add_argument(
+        "--relations",
+        nargs="+",
+        default=[],
+        metavar="TITLE=FILE",
+        help="JSON files of python -m core.tools.relations to report, each under its title",
+    )
     a = p.parse_args(argv)
+    shown = {}
+    for item in a.relations:
+        title, sep, file = item.partition("=")
+        if not sep or not Path(file).is_file():
+            p.error(f"--relations takes TITLE=FILE with an existing file, not {item!r}")
+        shown[title] = {**json.loads(Path(file).read_text()), "source": Path(file).name}
     import torch
 
     torch.set_num_threads(a.threads)
     result = run(a.checkpoint, a.seeds, a.steps, log=lambda m: print(m, file=sys.stderr, flush=True))
+    result["relations"] = shown
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(report(result))
     (a.json or a.out.with_name("body.json")).write_text(json.dumps(result, indent=1, default=float) + "\n")

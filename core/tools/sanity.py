@@ -6,7 +6,9 @@
   the shoulders in >= 25 % of frames), right / left hand waves (only that wrist up);
 - "a person waves with the right hand": share of frames with the right wrist above the right
   shoulder, and the pelvis's largest ground distance from its start (want <= 0.5 m);
-- "two people dance salsa together": share of frames within 1.5 m, share interpenetrating;
+- "two people dance salsa together": share of frames within 1.5 m, share interpenetrating, facing
+  each other and hands meeting (core.eval.relations), beside the real salsa pairs' when the dataset
+  cache is there (``--cache``);
 - four people greeting, with and without personal space: share of frames two bodies overlap, and
   the later people's foot skating;
 - N = 1, 2, 3, 4 people all generate.
@@ -20,11 +22,13 @@ import json
 import sys
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
 from .. import gestures
-from ..eval import metrics
+from ..data.cache import Cache
+from ..eval import metrics, relations
 from ..generate import Generator, default_checkpoint
 from ..model.precision import PRECISIONS, resolve
 from ..scene import PersonSpec, SamplerSettings, SceneRequest
@@ -88,8 +92,10 @@ def salsa(gen: Generator, settings: SamplerSettings) -> dict:
     dist = np.linalg.norm(a.positions[:, 0, [0, 2]] - b.positions[:, 0, [0, 2]], axis=-1)
     close = float((dist < 1.5).mean())
     pen = float(metrics.interpenetration_ratio(a.positions, b.positions, tolerance=0.02))
+    rel = relations.relation(a.positions, b.positions)
     return {"within_1_5m": close, "interpenetrating": pen, "mean_distance_m": float(dist.mean()),
-            "pass": close > 0.5 and pen < 0.5}  # fmt: skip
+            "facing_each_other": rel["facing_each_other"], "hand_contact": rel["hand_contact"],
+            "facing_dot": rel["facing_dot"], "pass": close > 0.5 and pen < 0.5}  # fmt: skip
 
 
 def crowd(gen: Generator, settings: SamplerSettings) -> dict:
@@ -150,6 +156,7 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, default=50)
     p.add_argument("--precision", choices=PRECISIONS, default="auto", help="the denoiser's float type")
     p.add_argument("--json", help="also write the results here")
+    p.add_argument("--cache", type=Path, default=Path("cache/dataset"), help="real pairs to compare with")
     p.add_argument("--only", nargs="+", choices=sorted(CHECKS), help="run just these checks")
     p.add_argument(
         "--no-mirror", action="store_true", help="sample left-handed prompts as they are (no mirror rule)"
@@ -170,6 +177,11 @@ def main(argv=None) -> int:
             summary.update({k: v for k, v in runs[0].items() if isinstance(v, dict)})
         report[name] = summary
         print(f"{name:<6} {json.dumps(summary)}", flush=True)
+        if name == "salsa" and (args.cache / "manifest.json").exists():
+            real = relations.reference(Cache.load(args.cache))["all"]
+            keys = ("facing_each_other", "hand_contact", "facing_dot", "distance_mean_m", "inside_each_other")
+            report["salsa_real_pairs"] = {k: round(real[k], 3) for k in keys}
+            print(f"{'':<6} real pairs {json.dumps(report['salsa_real_pairs'])}", flush=True)
     if args.json:
         with open(args.json, "w") as f:
             meta = {"checkpoint": args.checkpoint, "steps": args.steps, "precision": args.precision,
