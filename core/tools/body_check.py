@@ -29,7 +29,6 @@ from ..generate import Generator, default_checkpoint
 from ..motion import facing
 from ..rotations import heading_of
 from ..scene import PersonSpec, Placement, SamplerSettings, SceneRequest
-from . import relations as relations_tool
 
 REPO = Path(__file__).resolve().parents[2]
 WALK = "a person walks forward"
@@ -253,6 +252,8 @@ def report(result: dict) -> str:
             lines.append(f"| {name} | {seed} | {feature} | {bodies} | {failed} |")
     total = [ok for runs in result["cases"].values() for r in runs for ok in r["checks"].values()]
     lines += ["", f"{sum(total)} of {len(total)} checks pass.", ""]
+    from . import relations as relations_tool  # it reads this module's bounds
+
     for title, rel in result.get("relations", {}).items():
         lines += [
             f"## How people relate: {title}",
@@ -292,6 +293,9 @@ def main(argv=None) -> int:
         metavar="TITLE=FILE",
         help="JSON files of python -m core.tools.relations to report, each under its title",
     )
+    p.add_argument(
+        "--report-only", type=Path, metavar="BODY_JSON", help="the report of an earlier run's JSON, again"
+    )
     a = p.parse_args(argv)
     shown = {}
     for item in a.relations:
@@ -302,7 +306,10 @@ def main(argv=None) -> int:
     import torch
 
     torch.set_num_threads(a.threads)
-    result = run(a.checkpoint, a.seeds, a.steps, log=lambda m: print(m, file=sys.stderr, flush=True))
+    if a.report_only:
+        result = json.loads(a.report_only.read_text())
+    else:
+        result = run(a.checkpoint, a.seeds, a.steps, log=lambda m: print(m, file=sys.stderr, flush=True))
     result["relations"] = shown
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(report(result))

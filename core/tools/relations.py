@@ -8,7 +8,8 @@ README's three people, 32 unplaced people) is generated over ``--seeds`` seeds w
 defaults, and every pair of it measured by core.eval.relations: facing each other, hands meeting,
 pelvis distances, bodies inside each other; beside them the same figures of every real pair the
 dataset cache holds (``--cache``). Each scene has its goals (``GOALS``); a scene passes when its
-pooled figures meet them.
+pooled figures meet them, and every body its whole-body bounds (core.tools.body_check's: fastest
+pelvis and joint, bone lengths, feet on the floor).
 """
 
 from __future__ import annotations
@@ -21,13 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import gestures
+from .. import gestures, integrity
 from ..data.cache import Cache
 from ..eval import relations
 from ..generate import Generator, default_checkpoint
 from ..layout import FPS
 from ..scene import PersonSpec, SamplerSettings, SceneRequest
 from ..skeleton import PELVIS
+from . import body_check
 
 
 @dataclass(frozen=True)
@@ -73,6 +75,7 @@ GOALS = {
 }  # fmt: skip
 OVERLAP_M = 0.3  # a crowd's pair is overlapping when this close for more than a tenth of the clip
 MAX_PELVIS_SPEED = 6.0  # m/s
+BONE_CM = 1.0  # mean bone length off the skeleton's (everyone is re-posed on it: core.proportions)
 
 
 def pelvis_speed(p: np.ndarray) -> float:
@@ -82,12 +85,18 @@ def pelvis_speed(p: np.ndarray) -> float:
 def measure_scene(gen: Generator, name: str, scene: Scene, seeds: int, steps: int) -> dict:
     """Pooled figures of the scene's pairs over seeds, per seed rows and its goals."""
     per_seed, first_pairs, all_pairs, extra = [], [], [], {"bows": 0, "overlapping_pairs": 0, "fastest": 0.0}
+    extra.update(fastest_joint=0.0, bone_deviation_cm=0.0, floor_gap_cm=0.0)
     frames = int(round(scene.seconds * FPS))
     for seed in range(seeds):
         people = [PersonSpec(t, frames) for t in scene.texts]
         out = gen.generate(SceneRequest(people, scene.interaction, SamplerSettings(steps=steps, seed=seed)))
         pos = [p.positions for p in out]
         extra["fastest"] = max(extra["fastest"], *(pelvis_speed(p) for p in pos))
+        extra["fastest_joint"] = max(extra["fastest_joint"], *(integrity.max_joint_speed(p) for p in pos))
+        extra["bone_deviation_cm"] = max(
+            extra["bone_deviation_cm"], *(100 * integrity.bone_deviation(p) for p in pos)
+        )
+        extra["floor_gap_cm"] = max(extra["floor_gap_cm"], *(100 * abs(integrity.floor_gap(p)) for p in pos))
         if name == "readme":
             extra["bows"] += int(gestures.bows(pos[2]))
         if len(pos) > 4:  # a crowd: the share of frames each pair spends overlapping
@@ -113,8 +122,13 @@ def measure_scene(gen: Generator, name: str, scene: Scene, seeds: int, steps: in
     if name == "readme":
         goals.append({"figure": "bows", "low": seeds, "high": seeds, "value": extra["bows"],
                       "met": extra["bows"] == seeds})  # fmt: skip
-    goals.append({"figure": "fastest", "low": 0, "high": MAX_PELVIS_SPEED, "value": extra["fastest"],
-                  "met": extra["fastest"] <= MAX_PELVIS_SPEED})  # fmt: skip
+    for key, high in (
+        ("fastest", MAX_PELVIS_SPEED),
+        ("fastest_joint", body_check.MAX_JOINT),
+        ("bone_deviation_cm", BONE_CM),
+        ("floor_gap_cm", body_check.FLOOR_CM),
+    ):
+        goals.append({"figure": key, "low": 0, "high": high, "value": extra[key], "met": extra[key] <= high})
     return {"pooled": pooled, "seeds": per_seed, "goals": goals, "passed": all(g["met"] for g in goals)}
 
 
