@@ -198,3 +198,39 @@ def test_a_follower_dances_with_a_real_held_out_salsa_lead(generator, shared_dat
     (out,) = generator.generate(request)
     assert 0.45 <= pelvis_distance(lead, out.positions).mean() <= 1.3
     assert max_pelvis_speed(out.positions) <= 6.0
+
+
+def test_partners_face_each_other_and_a_handshake_meets(generator):
+    """People whose texts interact start facing each other at that interaction's distance; a
+    handshake's right hands meet (core.partners, core.hand_contact)."""
+    from core.eval import relations
+
+    talk = generator.generate(
+        SceneRequest(
+            [PersonSpec("a man talks", 60), PersonSpec("a woman listens", 60)],
+            "two people have a conversation",
+            SamplerSettings(steps=10, seed=2),
+        )
+    )
+    r = relations.relation(talk[0].positions, talk[1].positions)
+    assert r["facing_each_other"] >= 0.6 and 0.8 <= r["distance_mean_m"] <= 1.6
+    shake = generator.generate(
+        SceneRequest(
+            [PersonSpec("a man shakes hands", 90), PersonSpec("a woman shakes his hand", 90)],
+            "two people shake hands",
+            SamplerSettings(steps=10, seed=2),
+        )
+    )
+    r = relations.relation(shake[0].positions, shake[1].positions)
+    assert r["hand_contact"] >= 0.15 and r["inside_each_other"] == 0.0
+
+
+def test_many_unplaced_people_are_spread_out(generator):
+    texts = [("a person walks forward", "a person waves")[i % 2] for i in range(8)]
+    out = generator.generate(
+        SceneRequest([PersonSpec(t, 45) for t in texts], "", SamplerSettings(steps=8, seed=4))
+    )
+    pelvis = np.stack([p.positions[:, 0, [0, 2]] for p in out])
+    d = np.linalg.norm(pelvis[:, None] - pelvis[None], axis=-1)
+    close = (d < 0.3).mean(-1)[np.triu_indices(len(out), 1)]
+    assert (close <= 0.1).all()

@@ -206,3 +206,23 @@ def test_the_generation_module_reads_its_own_text():
     assert torch.allclose(model(x, t, text, mask, individual=own), alone)
     paired = model(x, t, text, mask, cond, cond_mask, individual=own)
     assert not torch.allclose(paired, model(x, t, own, mask, cond, cond_mask))
+
+
+def test_the_reports_show_relations_beside_real_pairs():
+    """core.tools.relations' report and body_check's sections of it, from measured figures."""
+    from core.tools import body_check
+    from core.tools import relations as tool
+
+    a, b = standing(0, 0, 0.0), standing(0, 1.0, math.pi)
+    pooled = relations.pooled([relations.relation(a, b)])
+    pooled.update(fastest=0.1, fastest_joint=0.2, bone_deviation_cm=0.0, floor_gap_cm=0.0)
+    goals = [{"figure": "facing_each_other", "low": 0.6, "high": 1, "value": 1.0, "met": True}]
+    results = {"conversation": {"pooled": pooled, "seeds": [], "goals": goals, "passed": True}}
+    reference = {"pairs": {"p": pooled}, "test": pooled, "all": pooled}
+    text = tool.report(results, reference)
+    assert "| real salsa, test pair | 100% |" in text and "| conversation | 100% |" in text
+    assert "| conversation | facing_each_other in [0.6, 1] | 1 | yes |" in text
+    result = {"checkpoint": "x", "seeds": 1, "steps": 2, "seconds": 1.0, "cases": {}}
+    result["relations"] = {"after": {"results": results, "reference": reference, "source": "after.json"}}
+    body = body_check.report(result)
+    assert "## How people relate: after" in body and "| conversation | 100% |" in body
