@@ -187,6 +187,7 @@ class Trainer:
             "data_statistics": self.cache.manifest.statistics,
             "train_seconds": round(self.elapsed, 1),
             "init": str(self.args.init) if self.args.init else None,
+            "own_text": bool(self.args.stage == 2 and self.args.own_text),
         }
         save_checkpoint(self.out / "last", self.ema, self.normalizer, self.encoder.model_id, meta)
         tensors = training_state.model_tensors(self.model)
@@ -253,6 +254,8 @@ class Trainer:
         inter = text_module.embed(self.encoder, b.pop("interactions"), self.device)
         b = {k: v.to(self.device) for k, v in b.items()}
         b["text"] = FreeMotion.text_vector(text, inter)
+        if self.args.stage == 2 and self.args.own_text:  # the generation module: the person's own
+            b["individual"] = text
         return b
 
     @property
@@ -427,6 +430,12 @@ def parse_args(argv=None):
     p.add_argument("--ema", type=float, default=0.999)
     p.add_argument(
         "--dropout", type=float, help="every dropout's rate (default: the checkpoint's or config's)"
+    )
+    p.add_argument(
+        "--own-text",
+        action="store_true",
+        help="stage 2: the generation module reads each person's own caption, the interaction module "
+        "own + interaction (as core.generate samples by default; reference 7.4)",
     )
     p.add_argument(
         "--real-fraction", type=float, default=0.5, help="stage 2: share of real (vs synthetic) pairs"

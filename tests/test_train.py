@@ -62,6 +62,15 @@ def test_stage_one_then_two_and_resume(cache, tmp_path):
     gen1 = load_checkpoint(s1 / "last.safetensors").model.generation.state_dict()
     for k, v in stage2.model.generation.state_dict().items():
         assert (v == gen1[k]).all(), k
+    assert stage2.metadata["own_text"] is False
+    # With --own-text the generation module reads the person's own caption; it still stays as it was.
+    s2b = tmp_path / "s2b"
+    args[args.index(str(s2))] = str(s2b)
+    train.main([*args, "--steps", "2", "--threads", "1", "--own-text", *FAST])
+    own = load_checkpoint(s2b / "last.safetensors")
+    assert own.metadata["own_text"] is True
+    for k, v in own.model.generation.state_dict().items():
+        assert (v == gen1[k]).all(), k
 
 
 @pytest.mark.parametrize("amp", ["bf16", "off"])

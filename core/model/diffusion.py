@@ -59,7 +59,8 @@ def training_loss(model, schedule: Schedule, batch: dict, stage: int, normalizer
     """One diffusion training objective. Returns (total, {term: detached unweighted value}).
 
     batch: "motion" [B,T,262] normalised, "mask" [B,T] bool, "text" [B,text_dim]; stage 2 also
-    "cond" [B,P,T,262] normalised and "cond_mask" [B,P,T] bool; stage 3 "hint_mask" [B,T,66] bool,
+    "cond" [B,P,T,262] normalised and "cond_mask" [B,P,T] bool, and optionally "individual"
+    [B,text_dim], the text the generation module reads instead of "text"; stage 3 "hint_mask" [B,T,66] bool,
     the controlled coordinates, whose hint is the clip's own positions. ``normalizer`` has
     ``mean``/``std`` ([262], numpy or torch). Stages 1 and 3 ignore any "cond" in the batch.
 
@@ -78,11 +79,17 @@ def training_loss(model, schedule: Schedule, batch: dict, stage: int, normalizer
     t = torch.randint(0, schedule.num_steps, (B,), generator=generator, device=x0.device)
     noise = torch.randn(x0.shape, generator=generator, device=x0.device, dtype=x0.dtype)
     x_t = q_sample(schedule, x0, t, noise)
-    text = drop_text(text, config.text_drop, generator)
+    individual = batch.get("individual")
+    if individual is not None:  # dropped with the text it is part of
+        keep = drop_text(torch.ones(B, 1, device=x0.device, dtype=x0.dtype), config.text_drop, generator)
+        text, individual = text * keep, individual.to(x0.dtype) * keep
+    else:
+        text = drop_text(text, config.text_drop, generator)
     cond = cond_mask = None
     if stage == 2:
         cond, cond_mask = batch["cond"], batch["cond_mask"].bool()
-        pred = model(x_t, t, text, mask, cond, drop_people(cond_mask, config.cond_drop, generator))
+        people = drop_people(cond_mask, config.cond_drop, generator)
+        pred = model(x_t, t, text, mask, cond, people, individual=individual)
     elif stage == 3:
         hint_mask = drop_hints(batch["hint_mask"].bool() & mask[..., None], config.hint_drop, generator)
         hint = hint_from_motion(x0, hint_mask)
