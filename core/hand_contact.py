@@ -22,7 +22,6 @@ from __future__ import annotations
 import numpy as np
 
 from . import layout, motion
-from .eval.relations import HAND_REACH
 from .planting import two_bone_ik
 from .skeleton import JOINT_INDEX as J
 
@@ -30,6 +29,7 @@ ARMS = {
     "left": (J["left_shoulder"], J["left_elbow"], J["left_wrist"]),
     "right": (J["right_shoulder"], J["right_elbow"], J["right_wrist"]),
 }
+HAND_REACH = 0.4  # the palm is this share of the forearm past the wrist (the skeleton ends there)
 HOLDS = {"shake hands": ("right", "right"), "dance": ("left", "right")}
 SHAKE = (0.3, 0.8)  # the share of the clip the handshake spans
 EASE = 15  # frames in and out (half a second: a reach, not a snap)

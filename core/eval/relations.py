@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..data.cache import Cache
+from ..hand_contact import HAND_REACH
 from ..motion import facing, positions_from_features
 from ..skeleton import JOINT_INDEX, PELVIS
 from .metrics import capsule_gap
@@ -31,7 +32,6 @@ CLOSE_M = 0.5
 OVERLAP_TOLERANCE_M = 0.05
 WRISTS = (JOINT_INDEX["left_wrist"], JOINT_INDEX["right_wrist"])
 ELBOWS = (JOINT_INDEX["left_elbow"], JOINT_INDEX["right_elbow"])
-HAND_REACH = 0.4
 
 
 def _ground(v: np.ndarray) -> np.ndarray:
