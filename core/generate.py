@@ -419,6 +419,7 @@ class Generator:
         placed_alone = 0 if given else 1  # people whose placement moves only themselves
         followers = 0  # later people given a place beside the first one (core.abreast)
         kinds = []  # the interaction each person has with the first one (core.partners), or None
+        offered = False  # the first person holds a hand out for a handshake
         with self.lock:
             for k, spec in enumerate(people):
 
@@ -461,6 +462,9 @@ class Generator:
                     kind = partners.interaction(f"{spec.text} {request.interaction_text}")
                 apart = partners.personal_space(kind, len(generated), s.min_distance)
                 into = (np.eye(3), np.zeros(3))
+                if kind is not None and kind.name == "shake hands" and not given and not offered:
+                    generated[0] = hand_contact.offer(generated[0], kind.distance)  # before it is read
+                    offered = True
                 if kind is not None:
                     clearance = max(s.min_distance, partners.CLEARANCE)
                     into = partners.facing_frame(generated[0], generated[1:], kind.distance, clearance)
@@ -503,10 +507,10 @@ class Generator:
                     feats = self._kept_apart(feats, generated, apart, reach)
                 generated.append(feats)
                 kinds.append(kind)
-            if not given:  # the hands of partners who hold them meet (core.hand_contact)
+            if not given:  # a partner's hand takes the first person's (core.hand_contact)
                 for k, kind in enumerate(kinds):
                     if kind is not None and k > 0:
-                        generated[0], generated[k] = hand_contact.join(generated[0], generated[k], kind.name)
+                        generated[k] = hand_contact.take(generated[0], generated[k], kind.name)
         out = [
             self._to_world(f, spec.text, R_world, t_world, s.plant_feet)
             for f, spec in zip(generated[len(given) :], people, strict=True)

@@ -2,16 +2,16 @@
 
 The model does not bring two people's hands together: it learnt touching only from twelve salsa
 pairs, and a generated handshake has the hands of each within 15 cm in 0-2 % of frames (real
-salsa: 25 %). So, once both people are generated, the hands of an interaction that holds them
-(``HOLDS``) are drawn to a point between the two people, each arm re-solved by two-bone IK from
-its shoulder (the bones keep their lengths; the elbow bends the way it did), eased in and out
-over ``EASE`` frames so no hand jumps:
+salsa: 25 %). So the later person's hand of an interaction that holds hands (``HOLDS``) takes the
+first person's, the arm re-solved by two-bone IK from its shoulder (the bones keep their lengths;
+the elbow bends the way it did), eased in and out over ``EASE`` frames so no hand jumps. The
+first person is never changed by a later one, only by its own interaction:
 
-* a handshake: right hand in right hand, at the middle of the clip (``SHAKE``), at the height of
-  the lower of the two people's elbows;
-* a dance hold: the lead's left hand in the follower's right wherever the two face each other
-  (each within ``HOLD_FACING_DEG`` of the other) and their shoulders are within reach, for runs of
-  at least ``MIN_HOLD`` frames.
+* a handshake: the first person holds the right hand out (``offer``) over the middle of the clip
+  (``SHAKE``), before the partner is sampled, and the partner's right hand takes it;
+* a dance hold: the follower's right hand takes the lead's left wherever the two face each other
+  (each within ``HOLD_FACING_DEG`` of the other) and it reaches, for runs of at least ``MIN_HOLD``
+  frames.
 
 An arm reaches as far as it can (straight at most); frames where the meeting point is beyond an
 arm and a hand (``REACH_SHARE``) keep the arms as they were.
@@ -101,44 +101,56 @@ def _reach(p: np.ndarray, arm, palm: np.ndarray, weight: np.ndarray, ok: np.ndar
     return out
 
 
+def _palm(p: np.ndarray, arm) -> np.ndarray:
+    return p[:, arm[2]] + HAND_REACH * (p[:, arm[2]] - p[:, arm[1]])
+
+
+def _shaking(n: int) -> np.ndarray:
+    on = np.zeros(n, dtype=bool)
+    on[int(SHAKE[0] * n) : int(SHAKE[1] * n)] = True
+    return on
+
+
+def offer(feats: np.ndarray, distance: float) -> np.ndarray:
+    """The first person's features with the right hand held out for a handshake over the middle
+    of the clip: half ``distance`` in front of the chest, at elbow height. It depends on that person
+    alone, so a later person's motion never changes an earlier one."""
+    p = motion.positions_from_features(feats).astype(np.float64)
+    arm = ARMS["right"]
+    ahead = motion.facing(p)
+    point = p[:, arm[0]] + 0.5 * distance * ahead
+    point[:, 1] = p[:, arm[1], 1]
+    weight = _eased(_shaking(len(p)))
+    return _with_positions(feats, _reach(p, arm, point, weight, weight > 0))
+
+
 def meeting(a: np.ndarray, b: np.ndarray, kind: str) -> tuple[np.ndarray, np.ndarray]:
-    """(weights [T], meeting points [T, 3]) of two people's positions for ``kind`` of ``HOLDS``."""
+    """(weights [T], points [T, 3]) where ``b``'s hand of ``kind`` takes ``a``'s: ``a``'s palm,
+    on the frames of the hold where ``b``'s arm reaches it."""
     side_a, side_b = HOLDS[kind]
     arm_a, arm_b = ARMS[side_a], ARMS[side_b]
-    n = len(a)
-    point = 0.5 * (a[:, arm_a[0]] + b[:, arm_b[0]])
-    if kind == "shake hands":
-        point[:, 1] = np.minimum(a[:, arm_a[1], 1], b[:, arm_b[1], 1])
-        on = np.zeros(n, dtype=bool)
-        on[int(SHAKE[0] * n) : int(SHAKE[1] * n)] = True
-    else:  # a hold at the height between shoulders and elbows
-        point[:, 1] = 0.5 * (point[:, 1] + 0.5 * (a[:, arm_a[1], 1] + b[:, arm_b[1], 1]))
-        on = _facing_each_other(a, b, HOLD_FACING_DEG)
-    reachable = (np.linalg.norm(point - a[:, arm_a[0]], axis=-1) <= REACH_SHARE * _arm_length(a, arm_a)) & (
-        np.linalg.norm(point - b[:, arm_b[0]], axis=-1) <= REACH_SHARE * _arm_length(b, arm_b)
-    )
+    point = _palm(a, arm_a)
+    on = _shaking(len(a)) if kind == "shake hands" else _facing_each_other(a, b, HOLD_FACING_DEG)
+    reachable = np.linalg.norm(point - b[:, arm_b[0]], axis=-1) <= REACH_SHARE * _arm_length(b, arm_b)
     return _eased(_runs(on & reachable, MIN_HOLD if kind == "dance" else 1)), point
 
 
-def join(a_feats: np.ndarray, b_feats: np.ndarray, kind: str) -> tuple[np.ndarray, np.ndarray]:
-    """Both people's features [T, 262] (one frame) with the hands of ``kind`` brought together
-    where they reach; features of an interaction that holds no hands come back as they are."""
+def take(a_feats: np.ndarray, b_feats: np.ndarray, kind: str) -> np.ndarray:
+    """``b``'s features [T, 262] with its hand of ``kind`` on ``a``'s where it reaches; ``a`` (an
+    earlier person) is never changed. An interaction that holds no hands leaves ``b`` as it is."""
     if kind not in HOLDS:
-        return a_feats, b_feats
+        return b_feats
     n = min(len(a_feats), len(b_feats))
     a = motion.positions_from_features(a_feats[:n]).astype(np.float64)
     b = motion.positions_from_features(b_feats[:n]).astype(np.float64)
     weight, point = meeting(a, b, kind)
     if not weight.any():
-        return a_feats, b_feats
-    arm_a, arm_b = ARMS[HOLDS[kind][0]], ARMS[HOLDS[kind][1]]
-    across = b[:, 0] - a[:, 0]
-    across[:, 1] = 0
-    across /= np.maximum(np.linalg.norm(across, axis=-1, keepdims=True), 1e-9)
-    ok = weight > 0
-    a2 = _reach(a, arm_a, point - PALM_GAP * across, weight, ok)
-    b2 = _reach(b, arm_b, point + PALM_GAP * across, weight, ok)
-    return _with_positions(a_feats, a2), _with_positions(b_feats, b2)
+        return b_feats
+    toward = b[:, 0] - a[:, 0]
+    toward[:, 1] = 0
+    toward /= np.maximum(np.linalg.norm(toward, axis=-1, keepdims=True), 1e-9)
+    b2 = _reach(b, ARMS[HOLDS[kind][1]], point + PALM_GAP * toward, weight, weight > 0)
+    return _with_positions(b_feats, b2)
 
 
 def _with_positions(feats: np.ndarray, positions: np.ndarray) -> np.ndarray:

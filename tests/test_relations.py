@@ -160,7 +160,8 @@ def _bone_lengths(f: np.ndarray) -> np.ndarray:
 def test_a_handshake_brings_right_hands_together_smoothly_and_keeps_the_bones():
     frames = 90
     a, b = features(standing(0, 0, 0.0, frames)), features(standing(0, 0.75, math.pi, frames))
-    a2, b2 = hand_contact.join(a, b, "shake hands")
+    a2 = hand_contact.offer(a, 0.75)  # the first person holds the hand out, by itself
+    b2 = hand_contact.take(a2, b, "shake hands")  # the partner takes it
     before, after = _palms_apart(a, b), _palms_apart(a2, b2)
     lo, hi = int(hand_contact.SHAKE[0] * frames), int(hand_contact.SHAKE[1] * frames)
     assert before.min() > 0.3 and (after[lo:hi] <= relations.CONTACT_M).all()
@@ -168,25 +169,45 @@ def test_a_handshake_brings_right_hands_together_smoothly_and_keeps_the_bones():
     for old, new in ((a, a2), (b, b2)):
         assert np.abs(_bone_lengths(new) - _bone_lengths(old)).max() < 1e-6
         wrist = motion.positions_from_features(new)[:, hand_contact.ARMS["right"][2]]
-        assert np.linalg.norm(np.diff(wrist, axis=0), axis=-1).max() * 30 < 3.0  # m/s
+        # a brisk reach, even from a T-pose's hand across to the other side of the partner
+        assert np.linalg.norm(np.diff(wrist, axis=0), axis=-1).max() * 30 < 4.0  # m/s
         left = motion.positions_from_features(new)[:, hand_contact.ARMS["left"][2]]
         assert left == pytest.approx(motion.positions_from_features(old)[:, hand_contact.ARMS["left"][2]])
 
 
+def test_a_later_person_never_changes_the_first():
+    a, b = features(standing(0, 0, 0.0)), features(standing(0, 0.8, math.pi))
+    kept = a.copy()
+    hand_contact.take(a, b, "dance")
+    assert np.array_equal(a, kept)
+
+
 def test_hands_out_of_reach_are_left_alone():
     a, b = features(standing(0, 0, 0.0)), features(standing(0, 2.5, math.pi))
-    a2, b2 = hand_contact.join(a, b, "shake hands")
-    assert np.array_equal(a2, a) and np.array_equal(b2, b)
-    assert hand_contact.join(a, b, "conversation") == (a, b)
+    assert np.array_equal(hand_contact.take(hand_contact.offer(a, 0.75), b, "shake hands"), b)
+    assert hand_contact.take(a, b, "conversation") is b
+
+
+def arm_forward(p: np.ndarray, side: str) -> np.ndarray:
+    """``p`` with one arm held straight out in front (along +Z: the person faces +Z)."""
+    s, e, w = hand_contact.ARMS[side]
+    out = p.copy()
+    l1 = np.linalg.norm(p[0, e] - p[0, s])
+    l2 = np.linalg.norm(p[0, w] - p[0, e])
+    out[:, e] = p[:, s] + [0.0, 0.0, l1]
+    out[:, w] = out[:, e] + [0.0, 0.0, l2]
+    return out
 
 
 def test_a_dance_hold_joins_hands_only_while_facing():
-    a = features(standing(0, 0, 0.0, 60))
+    a = features(arm_forward(standing(0, 0, 0.0, 60), "left"))
     b = features(np.concatenate([standing(0, 0.8, math.pi, 30), standing(0, 0.8, 0.0, 30)]))
     weight, _ = hand_contact.meeting(
         motion.positions_from_features(a), motion.positions_from_features(b), "dance"
     )
     assert (weight[:30] == 1).all() and (weight[30 + hand_contact.EASE :] == 0).all()
+    taken = hand_contact.take(a, b, "dance")
+    assert (_palms_apart(a, taken)[:30] <= relations.CONTACT_M).all()
 
 
 def test_an_unplaced_crowd_is_spread_out():
