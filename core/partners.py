@@ -74,7 +74,12 @@ class Interaction:
     pattern: re.Pattern
     distance: float  # metres between pelvises where they start, facing each other
     reach: float  # metres they keep within of each other (core.model.control.Spacing)
-    touch: bool  # their bodies meet: personal space keeps only the bodies apart (``TOUCH_M``)
+    closest: float  # metres between pelvises personal space allows them (0: the stranger's distance)
+
+    @property
+    def touch(self) -> bool:
+        """Their bodies meet: personal space keeps only the bodies apart."""
+        return self.closest > 0
 
 
 def _words(*alternatives: str) -> re.Pattern:
@@ -82,32 +87,33 @@ def _words(*alternatives: str) -> re.Pattern:
 
 
 TOUCH_M = 0.25  # pelvises of partners that touch: two torsos (0.12 m capsules) just meeting
-# name, words, distance, reach, touch
+# name, words, distance, reach, closest (a hug's torsos meet; a dance's come near: the real salsa
+# pairs' least distance 0.21-0.42 m; a handshake's stay at arm's length)
 _TABLE = (
-    ("hug", (r"hug(?:s|ged|ging)?", r"embrac(?:e|es|ed|ing)", r"cuddl\w*"), 0.45, 0.8, True),
+    ("hug", (r"hug(?:s|ged|ging)?", r"embrac(?:e|es|ed|ing)", r"cuddl\w*"), 0.45, 0.8, TOUCH_M),
     (
         "dance",
         (r"salsa", r"tango", r"waltz\w*", r"ballroom", r"(?:lead|follow)(?:s|er|ing)?(?: dancer)?",
          r"danc\w* (?:\w+ )?(?:together|with (?:a|their|his|her) partner)"),
-        0.9, 1.5, True,
+        0.9, 1.5, 0.3,
     ),
-    ("shake hands", (r"shak\w* hands?", r"handshake", r"high[ -]fives?", r"fist bump\w*"), 0.75, 1.2, True),
+    ("shake hands", (r"shak\w* hands?", r"handshake", r"high[ -]fives?", r"fist bump\w*"), 0.75, 0.85, 0.4),
     (
         "spar",
         (r"spar(?:s|red|ring)?", r"fight\w* each other", r"box(?:es|ing)? (?:each other|with)", r"fenc\w*"),
-        1.2, 2.0, False,
+        1.2, 2.0, 0.0,
     ),
     (
         "conversation",
         (r"conversation", r"talk\w*", r"chat\w*", r"argu\w*", r"discuss\w*", r"listen\w*",
          r"speak\w* (?:to|with)", r"quarrel\w*", r"debat\w*"),
-        1.1, 1.8, False,
+        1.1, 1.8, 0.0,
     ),
     (
         "greeting",
         (r"greet\w*", r"waves? (?:back|hello|to (?:each other|them|him|her))", r"say\w* hello", r"bows? to",
          r"welcom\w*"),
-        1.3, 2.2, False,
+        1.3, 2.2, 0.0,
     ),
 )  # fmt: skip
 INTERACTIONS = tuple(Interaction(name, _words(*w), d, r, t) for name, w, d, r, t in _TABLE)
@@ -136,10 +142,10 @@ CLEARANCE = 0.8  # metres a partner's spot keeps from everyone else there
 
 def personal_space(kind: Interaction | None, earlier: int, distance: float) -> list[float]:
     """The pelvis distance a person keeps from each earlier person: ``distance`` from strangers;
-    from the partner (the first person) ``TOUCH_M`` where their interaction touches."""
+    from the partner (the first person) the interaction's ``closest`` where it touches."""
     out = [float(distance)] * earlier
     if kind is not None and kind.touch and earlier and distance > 0:
-        out[0] = min(TOUCH_M, float(distance))
+        out[0] = min(kind.closest, float(distance))
     return out
 
 
