@@ -65,14 +65,22 @@ def _runs(on: np.ndarray, shortest: int) -> np.ndarray:
     return out
 
 
-def _facing_each_other(a: np.ndarray, b: np.ndarray, within_deg: float) -> np.ndarray:
-    def faces(p, q):
-        to = q[:, 0] - p[:, 0]
-        to[:, 1] = 0
-        to /= np.maximum(np.linalg.norm(to, axis=-1, keepdims=True), 1e-9)
-        return (motion.facing(p) * to).sum(-1) >= np.cos(np.radians(within_deg))
+def faces_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Per frame, degrees between ``a``'s facing and the ground direction from ``a`` to ``b``
+    (positions [F, 22, 3])."""
+    to = b[:, 0] - a[:, 0]
+    to[:, 1] = 0
+    to /= np.maximum(np.linalg.norm(to, axis=-1, keepdims=True), 1e-9)
+    return np.degrees(np.arccos(np.clip((motion.facing(a) * to).sum(-1), -1.0, 1.0)))
 
-    return faces(a, b) & faces(b, a)
+
+def _facing_each_other(a: np.ndarray, b: np.ndarray, within_deg: float) -> np.ndarray:
+    return (faces_angle(a, b) <= within_deg) & (faces_angle(b, a) <= within_deg)
+
+
+def palm(p: np.ndarray, arm) -> np.ndarray:
+    """The palm [F, 3] of ``arm`` (shoulder, elbow, wrist): past the wrist along the forearm."""
+    return p[:, arm[2]] + HAND_REACH * (p[:, arm[2]] - p[:, arm[1]])
 
 
 def _arm_length(p: np.ndarray, arm: tuple[int, int, int]) -> np.ndarray:
@@ -80,29 +88,25 @@ def _arm_length(p: np.ndarray, arm: tuple[int, int, int]) -> np.ndarray:
     return np.linalg.norm(p[:, e] - p[:, s], axis=-1) + np.linalg.norm(p[:, w] - p[:, e], axis=-1)
 
 
-def _reach(p: np.ndarray, arm, palm: np.ndarray, weight: np.ndarray, ok: np.ndarray) -> np.ndarray:
-    """``p`` with the arm's elbow and wrist re-solved so that its palm comes to ``palm`` [T, 3] by
+def _reach(p: np.ndarray, arm, to: np.ndarray, weight: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """``p`` with the arm's elbow and wrist re-solved so that its palm comes to ``to`` [T, 3] by
     ``weight`` (the wrist goal corrected a few times for where the bent forearm points the palm)."""
     s, e, w = arm
     use = (weight > 0) & ok
     if not use.any():
         return p
     out = p.copy()
-    start = p[:, w] + HAND_REACH * (p[:, w] - p[:, e])
-    target = start + (palm - start) * weight[:, None]
+    start = palm(p, arm)
+    target = start + (to - start) * weight[:, None]
     l1 = np.linalg.norm(p[:, e] - p[:, s], axis=-1)
     l2 = np.linalg.norm(p[:, w] - p[:, e], axis=-1)
     down = np.broadcast_to(np.array([0.0, -1.0, 0.0]), target.shape)
     goal, elbow, wrist = target - (start - p[:, w]), p[:, e], p[:, w]
     for _ in range(PALM_ITERATIONS):
         elbow, wrist = two_bone_ik(p[:, s], goal, l1, l2, elbow - p[:, s], down)
-        goal = goal + target - (wrist + HAND_REACH * (wrist - elbow))
+        goal = goal + target - (wrist + HAND_REACH * (wrist - elbow))  # the palm now
     out[use, e], out[use, w] = elbow[use], wrist[use]
     return out
-
-
-def _palm(p: np.ndarray, arm) -> np.ndarray:
-    return p[:, arm[2]] + HAND_REACH * (p[:, arm[2]] - p[:, arm[1]])
 
 
 def _shaking(n: int) -> np.ndarray:
@@ -129,7 +133,7 @@ def meeting(a: np.ndarray, b: np.ndarray, kind: str) -> tuple[np.ndarray, np.nda
     on the frames of the hold where ``b``'s arm reaches it."""
     side_a, side_b = HOLDS[kind]
     arm_a, arm_b = ARMS[side_a], ARMS[side_b]
-    point = _palm(a, arm_a)
+    point = palm(a, arm_a)
     on = _shaking(len(a)) if kind == "shake hands" else _facing_each_other(a, b, HOLD_FACING_DEG)
     reachable = np.linalg.norm(point - b[:, arm_b[0]], axis=-1) <= REACH_SHARE * _arm_length(b, arm_b)
     return _eased(_runs(on & reachable, MIN_HOLD if kind == "dance" else 1)), point

@@ -9,7 +9,7 @@ generated pair that stands apart, or dances back to front, shows beside what peo
   hips) and the ground direction to the other's pelvis; a frame counts when both are within
   ``FACING_DEG``.
 * Hand contact: a hand of each within ``CONTACT_M`` of one another. The skeleton ends at the wrist;
-  the hand's point is the palm, ``HAND_REACH`` of the forearm's length past the wrist (about 10 cm).
+  the hand's point is the palm, core.hand_contact.HAND_REACH of the forearm past the wrist (10 cm).
   Real salsa pairs: 25 % of frames by palms, 5 % by wrists.
 * Distance: the pelvises' distance on the ground, its mean, least and percentiles.
 * Inside each other: a frame counts when the capsule bodies of core.eval.metrics overlap by more
@@ -21,17 +21,15 @@ from __future__ import annotations
 import numpy as np
 
 from ..data.cache import Cache
-from ..hand_contact import HAND_REACH
+from ..hand_contact import ARMS, faces_angle, palm
 from ..motion import facing, positions_from_features
-from ..skeleton import JOINT_INDEX, PELVIS
+from ..skeleton import PELVIS
 from .metrics import capsule_gap
 
 FACING_DEG = 45.0
 CONTACT_M = 0.15
 CLOSE_M = 0.5
 OVERLAP_TOLERANCE_M = 0.05
-WRISTS = (JOINT_INDEX["left_wrist"], JOINT_INDEX["right_wrist"])
-ELBOWS = (JOINT_INDEX["left_elbow"], JOINT_INDEX["right_elbow"])
 
 
 def _ground(v: np.ndarray) -> np.ndarray:
@@ -40,20 +38,9 @@ def _ground(v: np.ndarray) -> np.ndarray:
     return out
 
 
-def faces_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Per frame, degrees between ``a``'s facing and the ground direction from ``a`` to ``b``."""
-    look = facing(a)
-    to = _ground(b[:, PELVIS] - a[:, PELVIS])
-    norm = np.linalg.norm(to, axis=-1)
-    to = to / np.maximum(norm, 1e-9)[:, None]
-    cos = np.clip((look * to).sum(-1), -1.0, 1.0)
-    return np.degrees(np.arccos(cos))
-
-
 def hands(p: np.ndarray) -> np.ndarray:
-    """Both palms [F, 2, 3]: past each wrist along its forearm."""
-    wrist = p[:, WRISTS]
-    return wrist + HAND_REACH * (wrist - p[:, ELBOWS])
+    """Both palms [F, 2, 3] (core.hand_contact.palm)."""
+    return np.stack([palm(p, ARMS["left"]), palm(p, ARMS["right"])], axis=1)
 
 
 def hand_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
