@@ -31,7 +31,8 @@ from . import (
     sequence,
 )
 from .conditioning import nearest_people, pelvis_ground
-from .model.checkpoint import Checkpoint, load_checkpoint
+from .model.checkpoint import Checkpoint, CheckpointMismatch, load_checkpoint
+from .model.checkpoint import paths as checkpoint_paths
 from .model.control import (
     RATE,
     SPACING_SMOOTHING,
@@ -43,7 +44,7 @@ from .model.control import (
 )
 from .model.implicit import hint_from_signal
 from .model.precision import PRECISIONS, resolve
-from .model.sampler import ddim_sample, guided_denoiser
+from .model.sampler import SAMPLERS, guided_denoiser
 from .rotations import y_rotation
 from .scene import (
     MAX_SECONDS,
@@ -74,6 +75,12 @@ FULL_PRECISION_BELOW = 1  # diffusion index under which the denoiser runs in flo
 
 def default_checkpoint() -> Path:
     return WEIGHTS / f"{DEFAULT_NAME}.safetensors"
+
+
+def distilled_path(checkpoint: Path) -> Path:
+    """Where a checkpoint's guidance-distilled student lies: ``NAME.fast.safetensors`` beside it."""
+    weights, _ = checkpoint_paths(checkpoint)
+    return weights.with_name(weights.name.removesuffix(".safetensors") + ".fast.safetensors")
 
 
 _SIDE = re.compile(r"\b(left|right)", re.IGNORECASE)
@@ -147,6 +154,8 @@ def validate(request: SceneRequest) -> None:
     if not request.people:
         raise InvalidInput("Add at least one character to generate.")
     s = request.settings
+    if s.sampler not in SAMPLERS:
+        raise InvalidInput(f"The sampler must be one of {', '.join(SAMPLERS)}, not {s.sampler!r}.")
     _integer(s.steps, "Sampling steps", 1, 1000)
     _integer(s.seed, "The seed", 0, MAX_SEED)
     _number(s.guidance_scale, "The guidance scale", 0.0, 20.0)
@@ -248,17 +257,49 @@ class Generator:
         self.checkpoint: Checkpoint = load_checkpoint(self.path, device=device)
         self.model = self.checkpoint.model.eval()
         self.device = device
-        self._models = {torch.float32: self.model}  # the denoiser per dtype, made on first use
+        # The denoisers per (distilled, dtype), made on first use: the checkpoint's own and its
+        # guidance-distilled student (:func:`distilled_path`), where it has one.
+        self._models = {(False, torch.float32): self.model}
+        self._student_loaded, self.folded = False, {}
         self.normalizer = motion.Normalizer(self.checkpoint.mean, self.checkpoint.std)
         self.encoder = get_encoder()
         self.vocabulary = Vocabulary.from_json(self.checkpoint.metadata.get("vocabulary"))
         self.lock = threading.Lock()
 
-    def model_in(self, dtype: torch.dtype):
-        """The model with its weights in ``dtype`` (a copy, kept for later requests)."""
-        if dtype not in self._models:
-            self._models[dtype] = copy.deepcopy(self.model).to(dtype).eval()
-        return self._models[dtype]
+    def model_in(self, dtype: torch.dtype, distilled: bool = False):
+        """The model (or its distilled student) with its weights in ``dtype`` (a copy, kept for
+        later requests)."""
+        if (distilled, dtype) not in self._models:
+            base = self.student() if distilled else self.model
+            self._models[distilled, dtype] = copy.deepcopy(base).to(dtype).eval()
+        return self._models[distilled, dtype]
+
+    def student(self):
+        """The checkpoint's guidance-distilled student (core.model.distill) or None, loaded once."""
+        if not self._student_loaded:
+            path = distilled_path(self.path)
+            if path.is_file():
+                student = load_checkpoint(path, device=self.device)
+                same_data = np.array_equal(student.mean, self.checkpoint.mean) and np.array_equal(
+                    student.std, self.checkpoint.std
+                )
+                if not same_data or student.text_encoder != self.checkpoint.text_encoder:
+                    raise CheckpointMismatch(
+                        f"{path.name} is not a student of {self.path.name}: its data statistics or "
+                        "text encoder differ; remove it or distil it again from this checkpoint"
+                    )
+                self._models[True, torch.float32] = student.model.eval()
+                self.folded = student.metadata.get("guidance_distilled") or {}
+            self._student_loaded = True
+        return self._models.get((True, torch.float32))
+
+    def one_pass(self, settings: SamplerSettings) -> bool:
+        """Whether ``settings`` sample with the distilled student, one network pass a step: asked
+        for, present, folding the guidance asked for, and no control branch to read."""
+        if not settings.distilled or self._reads_hints(settings) or self.student() is None:
+            return False
+        scale, smoothing = self.folded.get("scale"), self.folded.get("smoothing")
+        return scale == settings.guidance_scale and smoothing == settings.guidance_smoothing
 
     def _text(self, text: str, interaction: str) -> torch.Tensor:
         vec = self.encoder.encode([text.strip()])
@@ -304,6 +345,7 @@ class Generator:
             hint, hint_mask = hint_from_signal(signal, self.normalizer.mean, self.normalizer.std)
             kwargs.update(hint=hint[None], hint_mask=hint_mask[None])
         fast = resolve(settings.precision, self.device)
+        distilled = self.one_pass(settings)
         casts: dict[torch.dtype, dict] = {}  # the conditioning per dtype, cast once per person
 
         def run(x, t, text, **conditioning):  # the sampler's state stays float32
@@ -316,9 +358,21 @@ class Generator:
                     k: v.to(dtype) if v is not None and v.is_floating_point() else v
                     for k, v in conditioning.items()
                 }
-            return self.model_in(dtype)(x.to(dtype), t, text.to(dtype), **casts[dtype]).float()
+            model = self.model_in(dtype, distilled)
+            return model(x.to(dtype), t, text.to(dtype), **casts[dtype]).float()
 
-        denoise = self.guide(run, text, settings.guidance_scale, settings.guidance_smoothing, **kwargs)
+        if distilled:  # the guidance is in the student's weights: one pass a step
+
+            def denoise(x, t):
+                return run(x, t, text, **kwargs)
+        else:
+            denoise = self.guide(
+                run,
+                text,
+                settings.guidance_scale,
+                settings.guidance_smoothing,
+                **kwargs,
+            )
         gen = torch.Generator().manual_seed(int(seed))
         noise = torch.randn(1, T, layout.FEATURE_DIM, generator=gen)
         steer = signal if settings.explicit_control else None
@@ -357,7 +411,7 @@ class Generator:
         followed = signal is not None and signal.active and (steer is not None or self._reads_hints(settings))
         eta = 0.0 if followed or prefix is not None else settings.eta
         with self.sampling_mode():
-            x0 = ddim_sample(
+            x0 = SAMPLERS[settings.sampler](
                 denoise,
                 self.model.schedule,
                 noise,

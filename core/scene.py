@@ -77,9 +77,23 @@ class PersonSpec:
         return self.frames + sum(a.frames for a in self.then)
 
 
+# The default samples fast: 12 steps of DPM-Solver++(2M) with fresh noise (η = 1), with the
+# checkpoint's guidance-distilled student where it has one, one network pass a step
+# (docs/RESULTS.md, "Fast and Quality"). Quality is the paper's sampler: 50 DDIM steps,
+# classifier-free guidance in two passes a step.
+FAST_STEPS = 12
+QUALITY_STEPS = 50
+
+
 @dataclass
 class SamplerSettings:
-    steps: int = 50
+    steps: int = FAST_STEPS
+    # The solver (core.model.sampler.SAMPLERS): "dpm++2m" (DPM-Solver++) or "ddim" (the paper's).
+    sampler: str = "dpm++2m"
+    # Sample with the checkpoint's guidance-distilled student where it has one (one network pass
+    # a step instead of two; core.model.distill); the guidance it folds in must be the one asked,
+    # else (and for a checkpoint without a student) guidance takes two passes.
+    distilled: bool = True
     guidance_scale: float = 3.5
     # Frames (σ) over which what guidance adds is smoothed (core.model.sampler.guided_denoiser):
     # the text's effect kept, its frame-to-frame noise not amplified; 0: plain guidance.
@@ -113,6 +127,15 @@ class SamplerSettings:
     plant_feet: bool = True  # feet held still while they are down (core.planting)
     # Everyone re-posed on the model's skeleton, the pelvis path and the ankles kept (core.proportions).
     keep_proportions: bool = True
+
+    @classmethod
+    def quality(cls, **changes) -> SamplerSettings:
+        """The paper's sampler (50 DDIM steps, two-pass guidance): slower, for a final take."""
+        return cls(**{"sampler": "ddim", "steps": QUALITY_STEPS, "distilled": False, **changes})
+
+    @property
+    def is_quality(self) -> bool:
+        return self.sampler == "ddim" and self.steps == QUALITY_STEPS and not self.distilled
 
 
 @dataclass

@@ -1,6 +1,7 @@
 """The model's training loop, run by ``python -m core.tools.train``: stage 1 (generation module),
 stage 2 (interaction module) or stage 3 (the spatial control branch, on single people with random
-joint hints; everything else frozen).
+joint hints; everything else frozen); with ``--distill-guidance`` a student of a stage-2 model that
+predicts its guided output in one pass (core.model.distill), on single people and pairs in turn.
 
 A plain loop: sample a batch, embed its texts (cached), one AdamW step, an EMA of the weights.
 Every few minutes it writes ``last.safetensors`` (EMA weights, loadable by generation) and
@@ -28,6 +29,7 @@ from .data.dataset import PairMotionDataset, SingleMotionDataset, collate
 from .data.hints import HintMotionDataset
 from .model.checkpoint import load_checkpoint, save_checkpoint
 from .model.config import ModelConfig
+from .model.distill import guidance_distillation_loss
 from .model.freemotion import FreeMotion
 from .model.precision import native_bfloat16
 from .provenance import git_commit
@@ -101,11 +103,18 @@ class Trainer:
             self.data = PairMotionDataset(
                 self.cache, "train", seed=data_seed, real_fraction=args.real_fraction
             )
+        # Distillation alternates single people (the generation module alone) with pairs.
+        self.singles = (
+            SingleMotionDataset(self.cache, "train", seed=data_seed + 1, balance=args.balance)
+            if args.distill_guidance
+            else None
+        )
+        self.stage = "distill" if args.distill_guidance else args.stage
         self.rng = np.random.default_rng(data_seed)
         self.model, self.step = self._build_model(), 0
         self.ema = copy.deepcopy(self.model).eval()
         self.ema.requires_grad_(False)
-        self.params = self.model.stage_parameters(args.stage)
+        self.params = self.model.stage_parameters(self.stage)
         if args.hold:  # modules that keep their values: e.g. an attention whose logits run away
             held = {id(p) for n, p in self.model.named_parameters() if n.startswith(tuple(args.hold))}
             if not held:
@@ -134,10 +143,17 @@ class Trainer:
         self.loader = self._start_loader()
         # Every caption once, up front (a few thousand strings, seconds): later batches only look
         # them up instead of running the text encoder on each new string mid-training.
-        self.encoder.encode(self.data.all_texts())
+        self.encoder.encode(self.data.all_texts() + (self.singles.all_texts() if self.singles else []))
 
     def _build_model(self) -> FreeMotion:
         a = self.args
+        if a.distill_guidance:
+            if a.stage != 2 or not a.init:
+                raise SystemExit("--distill-guidance needs --stage 2 and --init <stage-2 checkpoint>")
+            model = load_checkpoint(a.init).model.without_control_branch()
+            self.teacher = copy.deepcopy(model).to(self.device).eval().requires_grad_(False)
+            model.set_stage("distill")
+            return model.to(self.device).train()
         if a.stage == 2:
             if not a.init:
                 raise SystemExit("stage 2 needs --init <stage-1 checkpoint>")
@@ -189,6 +205,12 @@ class Trainer:
             "init": str(self.args.init) if self.args.init else None,
             "own_text": bool(self.args.stage == 2 and self.args.own_text),
         }
+        if self.args.distill_guidance:  # the guidance it folds in; core.generate samples it in one pass
+            meta["guidance_distilled"] = {
+                "scale": self.args.guidance_scale,
+                "smoothing": self.args.guidance_smoothing,
+                "teacher": str(self.args.init),
+            }
         save_checkpoint(self.out / "last", self.ema, self.normalizer, self.encoder.model_id, meta)
         tensors = training_state.model_tensors(self.model)
         tensors.update(training_state.adam_tensors(self.optim, self.params))
@@ -232,7 +254,8 @@ class Trainer:
 
     def samples(self) -> dict:
         """A collated batch of crops, texts still strings."""
-        return draw_batch(self.data, self.rng, self.args, self.normalizer)
+        data = self.singles if self.singles is not None and self.step % 2 == 0 else self.data
+        return draw_batch(data, self.rng, self.args, self.normalizer)
 
     def _start_loader(self):
         """Batches drawn by ``--loader-workers`` processes ahead of the step (a GPU outruns one
@@ -254,7 +277,9 @@ class Trainer:
         inter = text_module.embed(self.encoder, b.pop("interactions"), self.device)
         b = {k: v.to(self.device) for k, v in b.items()}
         b["text"] = FreeMotion.text_vector(text, inter)
-        if self.args.stage == 2 and self.args.own_text:  # the generation module: the person's own
+        # The generation module reads the person's own text (a student learns its teacher as the
+        # product samples it: core.scene.SamplerSettings.own_text_to_generation).
+        if self.args.stage == 2 and (self.args.own_text or self.args.distill_guidance):
             b["individual"] = text
         return b
 
@@ -271,7 +296,13 @@ class Trainer:
         for g in self.optim.param_groups:
             g["lr"] = training_state.lr_at(self.step, a.steps, a.lr, a.warmup, time_share, a.schedule)
         with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.amp):
-            loss, terms = self.model.training_loss(batch, a.stage, self.normalizer)
+            if a.distill_guidance:
+                scale, smoothing = a.guidance_scale, a.guidance_smoothing
+                loss, terms = guidance_distillation_loss(
+                    self.model, self.teacher, self.model.schedule, batch, scale, smoothing
+                )
+            else:
+                loss, terms = self.model.training_loss(batch, a.stage, self.normalizer)
         lap("losses")
         self.optim.zero_grad(set_to_none=True)
         loss.backward()
@@ -436,6 +467,17 @@ def parse_args(argv=None):
         action="store_true",
         help="stage 2: the generation module reads each person's own caption, the interaction module "
         "own + interaction (as core.generate samples by default; reference 7.4)",
+    )
+    p.add_argument(
+        "--distill-guidance",
+        action="store_true",
+        help="train a student of the --init stage-2 model that gives its guided prediction in one pass",
+    )
+    p.add_argument(
+        "--guidance-scale", type=float, default=3.5, help="--distill-guidance: the scale folded in"
+    )
+    p.add_argument(
+        "--guidance-smoothing", type=float, default=3.0, help="--distill-guidance: its smoothing (frames)"
     )
     p.add_argument(
         "--real-fraction", type=float, default=0.5, help="stage 2: share of real (vs synthetic) pairs"

@@ -1,7 +1,7 @@
 """Headless FreeMotion: prompts in; a .blend with one keyed rig per character, a preview, BVH out.
 
     python -m freemotion_blender.cli --character "a person waves" \\
-        --character "a person walks to them" [--interaction "..."] [--seconds 4] [--steps 50] \\
+        --character "a person walks to them" [--interaction "..."] [--seconds 4] [--quality] \\
         [--seed 0] [--checkpoint PATH] [--precision auto] --out scene.blend [--preview preview.png] \\
         [--bvh-dir DIR] [--overwrite]
 
@@ -82,7 +82,17 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         default=4.0,
         help="length of every character (1-10 s), or of the --then action it follows",
     )
-    parser.add_argument("--steps", type=int, default=50, help="denoising steps per character")
+    parser.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="denoising steps per character of the fast sampler (default: the add-on's)",
+    )
+    parser.add_argument(
+        "--quality",
+        action="store_true",
+        help="the paper's sampler (50 DDIM steps, two-pass guidance): slower, for a final take",
+    )
     parser.add_argument("--guidance", type=float, default=None, help="classifier-free guidance scale")
     parser.add_argument("--seed", type=int, default=0, help="seed of character 1; character k uses seed+k-1")
     parser.add_argument("--checkpoint", type=Path, default=None, help="model checkpoint (default: embedded)")
@@ -151,7 +161,9 @@ def check_args(args: argparse.Namespace) -> None:
     lo, hi = core_scene.MIN_SECONDS, core_scene.MAX_SECONDS
     if not lo <= args.seconds <= hi:
         raise core_scene.InvalidInput(f"--seconds must be between {lo:g} and {hi:g}, not {args.seconds:g}.")
-    if not 1 <= args.steps <= 1000:
+    if args.steps is not None and args.quality:
+        raise core_scene.InvalidInput("--steps sets the fast sampler; --quality takes its own 50: give one.")
+    if args.steps is not None and not 1 <= args.steps <= 1000:
         raise core_scene.InvalidInput(f"--steps must be between 1 and 1000, not {args.steps}.")
     if args.seed < 0:
         raise core_scene.InvalidInput(f"--seed must be 0 or more, not {args.seed}.")
@@ -250,7 +262,9 @@ def fill_scene(context, args: argparse.Namespace) -> None:
                 action.prompt = text
                 action.seconds = args.seconds if seconds is None else seconds
     settings.interaction = args.interaction
-    settings.sampler.steps = args.steps
+    settings.sampler.quality = args.quality
+    if args.steps is not None:
+        settings.sampler.steps = args.steps
     if args.guidance is not None:
         settings.sampler.guidance_scale = args.guidance
     if args.max_conditions is not None:

@@ -209,11 +209,23 @@ class FREEMOTION_PG_character(bpy.types.PropertyGroup):
 # Each sampler setting is declared once: the scene's own value here, and in the add-on
 # preferences the default that new scenes start from (``sampler_properties("default_", …)``).
 SAMPLER_SETTINGS = {
+    "quality": (
+        BoolProperty,
+        dict(
+            name="Quality",
+            description=(
+                f"The paper's sampler: {core_scene.QUALITY_STEPS} DDIM steps, guidance in two passes a step. "
+                "Several times slower than the fast default, for a final take"
+            ),
+            default=False,
+        ),
+    ),
     "steps": (
         IntProperty,
         dict(
             name="Steps",
-            description="Denoising steps per character: more is slower and usually a little cleaner",
+            description="Denoising steps per character of the fast sampler: more is slower and usually "
+            "a little cleaner (Quality always takes its own)",
             default=SAMPLER_DEFAULTS.steps,
             min=1,
             max=1000,

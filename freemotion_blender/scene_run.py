@@ -207,20 +207,22 @@ def build_plan(scene, only: int | None = None) -> Plan:
             )
         )
     sampler = settings.sampler
+    chosen = dict(
+        guidance_scale=sampler.guidance_scale,
+        control_strength=sampler.control_strength,
+        min_distance=sampler.min_distance,
+        max_conditions=sampler.max_conditions,
+        face_path=sampler.face_path,
+        implicit_control=sampler.implicit_control,
+        plant_feet=sampler.plant_feet,
+        precision=preferences.precision(),
+    )
     request = core_scene.SceneRequest(
         people=people,
         interaction_text=settings.interaction.strip(),
-        settings=core_scene.SamplerSettings(
-            steps=sampler.steps,
-            guidance_scale=sampler.guidance_scale,
-            control_strength=sampler.control_strength,
-            min_distance=sampler.min_distance,
-            max_conditions=sampler.max_conditions,
-            face_path=sampler.face_path,
-            implicit_control=sampler.implicit_control,
-            plant_feet=sampler.plant_feet,
-            precision=preferences.precision(),
-        ),
+        settings=core_scene.SamplerSettings.quality(**chosen)
+        if sampler.quality
+        else core_scene.SamplerSettings(steps=sampler.steps, **chosen),
     )
     request.given = _given_people(scene, people, characters, only)
     return Plan(scene=scene.name, request=request, characters=characters)

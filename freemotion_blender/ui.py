@@ -476,7 +476,9 @@ class FREEMOTION_PT_sampler(_Section, bpy.types.Panel):
         sampler = _settings(context).sampler
         col = layout.column()
         for name in properties.SAMPLER_SETTINGS:
-            col.prop(sampler, name)
+            row = col.row()
+            row.enabled = not (name == "steps" and sampler.quality)
+            row.prop(sampler, name)
         layout.operator(FREEMOTION_OT_sampler_defaults.bl_idname, icon="LOOP_BACK")
 
 

@@ -14,6 +14,8 @@ import zipfile
 import pytest
 from addon_harness import REPO, SITE_PACKAGES, build_zip, no_torch_python, run_bpy
 
+from core.scene import FAST_STEPS
+
 LOAD = re.compile(r'\bload\("([\w.]+)"\)')
 BL_EXT = SITE_PACKAGES / "bpy" / "4.5" / "scripts" / "addons_core" / "bl_pkg" / "cli" / "blender_ext.py"
 VALID_TAGS = (
@@ -173,7 +175,7 @@ def test_install_and_register_twice(extension_zip, tmp_path):
     off = dict.fromkeys(on, False)
     assert result["cycles"] == [on, off, on, off, on]
     assert result["panel_place"] == ["VIEW_3D", "UI", "FreeMotion"]
-    assert result["prefs"] == {"checkpoint": "", "threads": 0, "steps": 50, "precision": "auto"}
+    assert result["prefs"] == {"checkpoint": "", "threads": 0, "steps": FAST_STEPS, "precision": "auto"}
     assert result["plan_precision"] == ["auto", "float32"]
     assert result["reset_sampler"] == [12, 2.5, 0.5, 0.75]
     assert result["plan_min_distance"] == 0.75

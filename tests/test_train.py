@@ -345,3 +345,43 @@ def test_dropout_can_be_turned_off_for_a_continued_run(cache, tmp_path):
     assert not torch.equal(gen(x, t, text, mask), gen(x, t, text, mask))
     with pytest.raises(ValueError, match="dropout"):
         model.set_dropout(1.0)
+
+
+@pytest.mark.slow
+def test_a_guidance_distilled_student_learns_its_teacher_and_is_found_beside_it(cache, tmp_path):
+    s1 = tmp_path / "s1"
+    train.main(["--stage", "1", "--cache", str(cache), "--out", str(s1), "--steps", "2", *TINY, *FAST])
+    # A teacher whose text matters (random weights): two training steps leave guidance adding
+    # next to nothing, and so nothing to learn.
+    from core.model.checkpoint import save_checkpoint
+    from tests.model_inputs import randomized
+
+    base = load_checkpoint(s1 / "last.safetensors")
+    teacher = tmp_path / "teacher.safetensors"
+    save_checkpoint(
+        teacher, randomized(base.model, scale=0.1), base_stats(base), base.text_encoder, {"stage": 2}
+    )
+    student = tmp_path / "student"
+    args = ["--stage", "2", "--distill-guidance", "--cache", str(cache), "--out", str(student), "--init"]
+    train.main([*args, str(teacher), "--steps", "200", "--lr", "1e-3", "--threads", "1", *FAST])
+    log = (student / "train.log").read_text()
+    losses = [float(line.split(" distill ")[1].split()[0]) for line in log.splitlines()]
+    assert len(losses) == 200 and np.mean(losses[-50:]) < 0.7 * np.mean(losses[:50])
+    meta = load_checkpoint(student / "last.safetensors").metadata
+    assert meta["guidance_distilled"] == {"scale": 3.5, "smoothing": 3.0, "teacher": str(teacher)}
+    # Beside its teacher as NAME.fast.* the product samples with it in one pass a step.
+    from core.generate import Generator, distilled_path
+    from core.scene import SamplerSettings
+
+    for suffix in (".safetensors", ".json"):
+        shutil.copy(student / f"last{suffix}", distilled_path(teacher).with_suffix(suffix))
+    gen = Generator(teacher)
+    assert gen.one_pass(SamplerSettings())
+    assert not gen.one_pass(SamplerSettings.quality())
+    assert not gen.one_pass(SamplerSettings(guidance_scale=5.0))  # not the guidance it folds in
+
+
+def base_stats(ckpt):
+    from core import motion
+
+    return motion.Normalizer(ckpt.mean, ckpt.std)

@@ -107,6 +107,7 @@ class PaperSettings:
     mm_times: int
     three_scenes: int
     three_frames: int
+    sampler: str = "ddim"
 
 
 @dataclass

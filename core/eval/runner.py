@@ -41,6 +41,7 @@ class Runner:
     guidance: float
     strength: float = 1.0
     eta: float | None = None  # None: the product's default (SamplerSettings)
+    sampler: str | None = None  # None: the product's default
     timers: dict[str, Timer] = field(default_factory=dict)
 
     def scene(
@@ -59,6 +60,8 @@ class Runner:
         paths = paths or [None] * len(texts)
         people = [PersonSpec(t, frames, path=p, seed=s) for t, p, s in zip(texts, paths, seeds, strict=True)]
         extra = {} if self.eta is None else {"eta": self.eta}
+        if self.sampler is not None:
+            extra["sampler"] = self.sampler
         if control is not None:
             extra.update(explicit_control=control[0], implicit_control=control[1])
             extra["control_strength"] = self.strength

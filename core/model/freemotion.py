@@ -158,7 +158,9 @@ class FreeMotion(nn.Module):
         )
         return model.train(self.training)
 
-    def stage_modules(self, stage: int) -> list[nn.Module]:
+    def stage_modules(self, stage: int | str) -> list[nn.Module]:
+        if stage == "distill":  # a guidance-distilled student: everything but a control branch
+            return [self.generation, self.interaction, self.zero_linear]
         if stage == 1:
             return [self.generation]
         if stage == 2:

@@ -1,4 +1,4 @@
-"""DDIM sampling and classifier-free guidance (reference §2.6, §2.7), k-diffusion style.
+"""DDIM and DPM-Solver++ sampling and classifier-free guidance (reference §2.6, §2.7), k-diffusion style.
 
 The sampler is a pure function of a denoiser callable ``denoise(x_t, t) -> x0`` (t: [B] long, the
 original diffusion index), the schedule and the starting noise. It knows nothing of text or
@@ -63,6 +63,57 @@ def ddim_sample(
     return x0
 
 
+@torch.no_grad()
+def dpm_solver_sample(
+    denoise: Denoise,
+    schedule: Schedule,
+    noise: torch.Tensor,
+    steps: int = 10,
+    eta: float = 0.0,
+    callback: Callable[[int, int, torch.Tensor], None] | None = None,
+    x0_hook: Callable[[torch.Tensor, int, int], torch.Tensor] | None = None,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
+    """DPM-Solver++(2M) (Lu et al. 2022, data prediction, multistep; η > 0 its SDE form) from
+    x_T = ``noise``; the same contract as :func:`ddim_sample` (hook, callback, generator), so
+    whatever steers a sample steers it here too.
+
+    With α = √ᾱ, σ = √(1−ᾱ), λ = log(α/σ) and h = λ_next − λ: x_next = (σ_next/σ)·e^{−ηh}·x
+    + α_next·(1 − e^{−(1+η)h})·D + σ_next·√(1 − e^{−2ηh})·z, where D is x̂0 extrapolated by
+    the previous step's x̂0 (D = x̂0 + (x̂0 − x̂0_prev)/(2r), r = h_prev/h), first order on the
+    first step and on the step into the last call, whose λ-gap is too wide to extrapolate over.
+    The calls are DDIM's (:func:`ddim_timesteps`), the last call's x̂0 the result, as in DDIM.
+    On this model a grid from pure noise (t = 999) made the feet skate twice as much at 8 steps.
+    """
+    alphas = schedule.alphas_cumprod.tolist()
+    kept = ddim_timesteps(schedule.num_steps, steps)
+    x, x0, previous, h_prev = noise, noise, None, None
+    for i, t in enumerate(kept):
+        x0 = denoise(x, torch.full((x.shape[0],), t, dtype=torch.long, device=x.device))
+        if x0_hook is not None:
+            x0 = x0_hook(x0, i, t)
+        if callback is not None:
+            callback(i, steps, x0)
+        if i + 1 == steps:
+            break
+        a_t, a_next = alphas[t], alphas[kept[i + 1]]
+        lam = 0.5 * (math.log(a_t) - math.log(1 - a_t))
+        lam_next = 0.5 * (math.log(a_next) - math.log(1 - a_next))
+        h = lam_next - lam
+        first_order = previous is None or i + 2 == steps
+        d = x0 if first_order else x0 + (x0 - previous) / (2 * h_prev / h)
+        ratio = math.sqrt((1 - a_next) / (1 - a_t))
+        x = ratio * math.exp(-eta * h) * x + math.sqrt(a_next) * -math.expm1(-(1 + eta) * h) * d
+        if eta > 0:
+            z = torch.randn(x.shape, generator=generator, device=x.device, dtype=x.dtype)
+            x = x + math.sqrt(1 - a_next) * math.sqrt(-math.expm1(-2 * eta * h)) * z
+        previous, h_prev = x0, h
+    return x0
+
+
+SAMPLERS = {"ddim": ddim_sample, "dpm++2m": dpm_solver_sample}
+
+
 def _doubled(v):
     return None if v is None else torch.cat([v, v])
 
@@ -99,7 +150,11 @@ def _guided(cond, uncond, scale: float, smoothing: float, mask) -> torch.Tensor:
 
 
 def guided_denoiser(
-    model, text: torch.Tensor, scale: float = 3.5, smoothing: float = 0.0, **conditioning
+    model,
+    text: torch.Tensor,
+    scale: float = 3.5,
+    smoothing: float = 0.0,
+    **conditioning,
 ) -> Denoise:
     """Classifier-free guidance in one batch: [conditional | unconditional] where the unconditional
     half has a zero text vector and the same ``conditioning`` (mask, cond, cond_mask …, tensors with
@@ -124,7 +179,11 @@ def guided_denoiser(
 
 
 def guided_denoiser_unbatched(
-    model, text: torch.Tensor, scale: float = 3.5, smoothing: float = 0.0, **conditioning
+    model,
+    text: torch.Tensor,
+    scale: float = 3.5,
+    smoothing: float = 0.0,
+    **conditioning,
 ) -> Denoise:
     """The same guidance as two separate model calls: the naive baseline the benchmark measures."""
     zeros = torch.zeros_like(text)

@@ -1,10 +1,12 @@
 """``python -m core.tools.bench``: how fast generation is, as ratios measured in one run.
 
-For N = 1, 2, 4 people of 10 s at 50 steps it prints seconds per person and in total, the cost of
-person k against person 1, the same scene in float32 (where the chosen precision is another), and
-the ratio against a naive baseline (float32, two guidance passes per step, no inference mode) run
-on the same inputs; then the sampler's achieved GFLOP/s against a matmul peak measured here in the
-same float type. Numbers are for this machine at this moment: compare ratios, not seconds.
+For N = 1, 2, 4 people of 10 s it prints seconds in total with the product's default sampler
+(fast: few steps of the guidance-distilled student, one pass a step) and with Quality (the paper's
+50 DDIM steps, two guidance passes a step), the speed-up of one against the other, the default in
+float32 (where the chosen precision is another) and the cost of person k against person 1;
+``--baseline`` adds a naive Quality (float32, two separate guidance passes, no inference mode).
+Then the sampler's achieved GFLOP/s against a matmul peak measured here in the same float type.
+Numbers are for this machine at this moment: compare ratios, not seconds.
 ``--train`` measures training instead (``core.tools.bench_train``). ``--crowd`` measures crowds of
 8, 16 and 32 people x 4 s laid out as Add Crowd does (scattered 1 m apart): total and per-person
 cost, the last four people's cost against persons 2-5 (bounded conditioning keeps it flat), and the
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import math
 import resource
 import sys
@@ -52,15 +55,21 @@ class NaiveBaseline(Generator):
         self.__dict__ = gen.__dict__
 
 
-def run_scene(gen: Generator, people: int, seconds: float, steps: int, precision: str) -> list[float]:
+def run_scene(gen: Generator, people: int, seconds: float, settings: SamplerSettings) -> list[float]:
     """Seconds per person for one scene."""
     frames = int(seconds * layout.FPS)
     request = SceneRequest(
-        [PersonSpec(PROMPTS[k % len(PROMPTS)], frames) for k in range(people)],
-        "two people meet",
-        SamplerSettings(steps=steps, seed=0, precision=precision),
+        [PersonSpec(PROMPTS[k % len(PROMPTS)], frames) for k in range(people)], "two people meet", settings
     )
     return per_person_seconds(gen, request)
+
+
+def mode_settings(quality: bool, steps: int | None, precision: str) -> SamplerSettings:
+    """The product's default sampler (``steps`` if given) or Quality, in ``precision``."""
+    if quality:
+        return SamplerSettings.quality(seed=0, precision=precision)
+    extra = {} if steps is None else {"steps": steps}
+    return SamplerSettings(seed=0, precision=precision, **extra)
 
 
 CROWD_PROMPTS = (
@@ -71,7 +80,7 @@ CROWD_PROMPTS = (
 )
 
 
-def crowd_request(people: int, seconds: float, steps: int, max_conditions: int) -> SceneRequest:
+def crowd_request(people: int, seconds: float, settings: SamplerSettings, conditions: int) -> SceneRequest:
     """A crowd scattered 1 m apart over a disc that holds it at a third of its densest packing."""
     lay = CrowdLayout(people, "scatter", "circle", (math.sqrt(people) * 0.9,) * 2, spacing=1.0, seed=0)
     ground = positions(lay)
@@ -85,8 +94,7 @@ def crowd_request(people: int, seconds: float, steps: int, max_conditions: int) 
         )
         for k, ((x, z), (fx, fz)) in enumerate(zip(ground, faces, strict=True))
     ]
-    settings = SamplerSettings(steps=steps, seed=0, max_conditions=max_conditions)
-    return SceneRequest(specs, "", settings)
+    return SceneRequest(specs, "", dataclasses.replace(settings, max_conditions=conditions))
 
 
 def per_person_seconds(gen: Generator, request: SceneRequest) -> list[float]:
@@ -100,7 +108,9 @@ def per_person_seconds(gen: Generator, request: SceneRequest) -> list[float]:
     return [b - a for a, b in zip(marks[:-1], marks[1:], strict=True)]
 
 
-def crowd_bench(gen: Generator, sizes: list[int], steps: int, everyone: bool, repeats: int = 2) -> None:
+def crowd_bench(
+    gen: Generator, sizes: list[int], settings: SamplerSettings, everyone: bool, repeats: int = 2
+) -> None:
     default = SamplerSettings().max_conditions
     modes = [default] + ([0] if everyone else [])
     print(
@@ -109,7 +119,7 @@ def crowd_bench(gen: Generator, sizes: list[int], steps: int, everyone: bool, re
     )
     for k in modes:  # bounded first: the peak memory column is the process's peak so far
         for n in sizes:
-            runs = [per_person_seconds(gen, crowd_request(n, 4.0, steps, k)) for _ in range(repeats)]
+            runs = [per_person_seconds(gen, crowd_request(n, 4.0, settings, k)) for _ in range(repeats)]
             cost = [min(each) for each in zip(*runs, strict=True)]
             early = sum(cost[1:5]) / len(cost[1:5])
             late = sum(cost[-4:]) / 4
@@ -119,7 +129,8 @@ def crowd_bench(gen: Generator, sizes: list[int], steps: int, everyone: bool, re
                 f"{n:>6} {label:>10} {sum(cost):>8.1f} {sum(cost) / n:>13.2f} {early:>7.2f} {late:>9.2f} "
                 f"{late / early:>8.2f}x {peak:>9.0f}"
             )
-    print(f"goals: last/2-5 <= 1.3; 32 people x 4 s at {steps} steps <= 90 s on a 2-core CPU")
+    mode = "Quality" if settings.is_quality else f"the default ({settings.steps} steps)"
+    print(f"goals: last/2-5 <= 1.3; 32 people x 4 s with {mode} <= 15 s on a 2-core CPU")
 
 
 def denoiser_flops(gen: Generator, frames: int, conditions: int) -> float:
@@ -150,7 +161,9 @@ def main(argv=None) -> int:
     p.add_argument("--everyone", action="store_true", help="with --crowd: also condition on everyone")
     p.add_argument("--checkpoint", default=str(default_checkpoint()))
     p.add_argument("--seconds", type=float, default=10.0)
-    p.add_argument("--steps", type=int, default=50)
+    p.add_argument("--steps", type=int, help="steps of the default sampler (default: the product's)")
+    p.add_argument("--quality", action="store_true", help="with --crowd: Quality instead of the default")
+    p.add_argument("--baseline", action="store_true", help="also a naive Quality (two separate passes)")
     p.add_argument("--people", type=int, nargs="+", default=[1, 2, 4])
     p.add_argument("--repeats", type=int, default=2, help="with --crowd: runs per crowd (fastest counts)")
     p.add_argument("--threads", type=int, default=0)
@@ -166,37 +179,51 @@ def main(argv=None) -> int:
         f"model {args.checkpoint}: {params / 1e6:.1f} M parameters, torch threads {torch.get_num_threads()}, "
         f"precision {args.precision} = {dtype_name}"
     )
-    for precision in {args.precision, "float32"}:
-        run_scene(gen, 1, 1.0, 2, precision)  # warm up: text encoder, allocator, the model's copy
+    for precision in {args.precision, "float32"}:  # warm up: text encoder, allocator, the model's copies
+        run_scene(gen, 1, 1.0, mode_settings(False, 2, precision))
+        run_scene(gen, 1, 1.0, dataclasses.replace(mode_settings(True, None, precision), steps=2))
     if args.crowd:
         sizes = [8, 16, 32] if args.people == [1, 2, 4] else args.people
-        crowd_bench(gen, sizes, args.steps, args.everyone, max(1, args.repeats))
+        settings = mode_settings(args.quality, args.steps, args.precision)
+        crowd_bench(gen, sizes, settings, args.everyone, max(1, args.repeats))
         return 0
     frames = int(args.seconds * layout.FPS)
+    default = mode_settings(False, args.steps, args.precision)
+    one_pass = gen.one_pass(default)
+    passes = "one pass a step (distilled student)" if one_pass else "two passes a step (no student)"
+    print(f"default: {default.sampler} {default.steps} steps, {passes}; Quality: ddim 50 steps, two passes")
     print(
-        f"\n{'people':>6} {'total s':>8} {'per person s':>13} {'float32 s':>10} {'baseline s':>11} "
-        f"{'speed-up':>9}  person k / person 1"
+        f"\n{'people':>6} {'default s':>10} {'Quality s':>10} {'speed-up':>9} {'float32 s':>10}"
+        + (f" {'naive s':>8}" if args.baseline else "")
+        + "  person k / person 1"
     )
     for n in args.people:
-        fast = run_scene(gen, n, args.seconds, args.steps, args.precision)
-        full = fast if dtype == torch.float32 else run_scene(gen, n, args.seconds, args.steps, "float32")
-        slow = run_scene(NaiveBaseline(gen), n, args.seconds, args.steps, "float32")
+        fast = run_scene(gen, n, args.seconds, default)
+        full = fast
+        if dtype != torch.float32:
+            full = run_scene(gen, n, args.seconds, mode_settings(False, args.steps, "float32"))
+        quality = run_scene(gen, n, args.seconds, mode_settings(True, None, args.precision))
+        naive = ""
+        if args.baseline:
+            slow = run_scene(NaiveBaseline(gen), n, args.seconds, mode_settings(True, None, "float32"))
+            naive = f" {sum(slow):>8.2f}"
         ratios = " ".join(f"{f / fast[0]:.2f}" for f in fast)
         print(
-            f"{n:>6} {sum(fast):>8.2f} {sum(fast) / n:>13.2f} {sum(full):>10.2f} {sum(slow):>11.2f} "
-            f"{sum(slow) / sum(fast):>8.2f}x  {ratios}"
+            f"{n:>6} {sum(fast):>10.2f} {sum(quality):>10.2f} {sum(quality) / sum(fast):>8.2f}x "
+            f"{sum(full):>10.2f}{naive}  {ratios}"
         )
     peak = matmul_peak(dtype)
     n = max(args.people)
-    fast = run_scene(gen, n, args.seconds, args.steps, args.precision)
-    flops = sum(denoiser_flops(gen, frames, k) for k in range(n)) * args.steps
+    fast = run_scene(gen, n, args.seconds, default)
+    calls = default.steps * (1 if one_pass else 2)
+    flops = sum(denoiser_flops(gen, frames, k) for k in range(n)) / 2 * calls
     achieved = flops / sum(fast) / 1e9
     print(
         f"\nsampler: {flops / 1e9:.1f} GFLOP for {n} people in {sum(fast):.2f} s = {achieved:.1f} GFLOP/s; "
         f"{dtype_name} matmul peak {peak:.1f} GFLOP/s ({100 * achieved / peak:.0f} % of peak)"
     )
-    goal = 10.0
-    print(f"goal: 4 people x 10 s in <= {goal:.0f} s total" if 4 in args.people else "")
+    if 4 in args.people:
+        print("goal: 4 people x 10 s in <= 2 s total on two float32 cores, >= 8x faster than Quality")
     return 0
 
 
