@@ -22,8 +22,11 @@ def parser(prog: str, doc: str) -> argparse.ArgumentParser:
     p.add_argument("--split", default="test")
     p.add_argument("--cache", type=Path, default=REPO / "cache" / "dataset")
     p.add_argument("--evaluator", type=Path, default=REPO / "core" / "weights" / "evaluator")
-    p.add_argument("--steps", type=int, default=20, help="sampling steps (the paper: 50 DDIM steps)")
+    p.add_argument("--steps", type=int, help="sampling steps (default: the product's, or Quality's 50)")
     p.add_argument("--sampler", choices=("ddim", "dpm++2m"), help="the solver (default: the product's)")
+    p.add_argument(
+        "--quality", action="store_true", help="the paper's sampler (50 DDIM steps, two-pass guidance)"
+    )
     p.add_argument("--guidance", type=float, help="classifier-free guidance (default: the checkpoint's)")
     p.add_argument(
         "--eta", type=float, help="DDIM's η, the share of fresh noise a step (default: the product's)"

@@ -377,7 +377,7 @@ def build_report(result: ControlResult) -> str:
         "caption; target = the clip's own real pelvis ground path (x, z).",
         f"- Variants: `path` controls every frame; `waypoints` controls {WAYPOINTS} evenly spaced frames "
         "(first and last included); errors are measured on the controlled frames only.",
-        f"- Sampling: DDIM {st.steps} steps, guidance {st.guidance}, control strength "
+        f"- Sampling: {st.sampler}, guidance {st.guidance}, control strength "
         f"{st.strength}; "
         f"{st.seeds} generation seeds {st.seed_list} (clip i of a seed uses seed + 17·i; every setting "
         "of a clip starts from the same noise). Values are mean ± 1.96·std/√n over the seeds "
@@ -440,7 +440,7 @@ def build_report(result: ControlResult) -> str:
 
 def evaluate_control(
     generator, cache, evaluators=None, *, split="test", max_clips=16, steps=20, seeds=2, seed=0,
-    guidance=None, strength=1.0, batch_size=16, pairs=True, log=None, eta=None,
+    guidance=None, strength=1.0, batch_size=16, pairs=True, log=None, eta=None, quality=False,
 ) -> ControlResult:  # fmt: skip
     """Everything but the files: the result that docs/control.json holds."""
     log = log or (lambda s: print(s, file=sys.stderr, flush=True))
@@ -448,7 +448,7 @@ def evaluate_control(
     has_branch = bool(generator.model.has_control_branch)
     settings = list(SETTINGS) if has_branch else ["none", "explicit"]
     guidance = guidance if guidance is not None else generator.checkpoint.config.cfg_scale
-    runner = Runner(generator, steps, guidance, strength, eta)
+    runner = Runner(generator, steps, guidance, strength, eta, quality=quality)
     clips, skipped = held_out_clips(cache, split, max_clips, seed)
     if not clips:
         raise ValueError(f"no usable single-person clips in split {split!r}")
@@ -495,7 +495,8 @@ def evaluate_control(
             available=len(single_people(cache, split)),
             skipped_short=skipped,
             mean_frames=float(np.mean([c.frames for c in clips])),
-            steps=steps,
+            steps=runner.settings().steps,
+            sampler=runner.described(),
             guidance=guidance,
             strength=strength,
             seeds=seeds,
@@ -560,7 +561,9 @@ def pair_result(pair: Pair, prs: list[dict], settings: list[str]) -> PairResult:
 
 
 # evaluate_control's options that the command line gives under the same names
-RUN_OPTIONS = ("split", "max_clips", "steps", "seeds", "seed", "guidance", "strength", "batch_size", "eta")
+RUN_OPTIONS = (
+    "split", "max_clips", "steps", "seeds", "seed", "guidance", "strength", "batch_size", "eta", "quality"
+)  # fmt: skip
 
 
 def run(args, log=None) -> ControlResult:

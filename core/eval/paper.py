@@ -52,7 +52,6 @@ PROTOCOL_BATCH = metrics.EVAL_BATCH_SIZE  # 96
 # Row names of the tables, in order.
 REAL_SINGLE, GEN_SINGLE = "Real (one person)", "Generated (one person)"
 REAL_PAIR, GEN_PAIR = "Real (two people)", "Generated (two people)"
-SOLVER_NAMES = {"ddim": "DDIM", "dpm++2m": "DPM-Solver++(2M)"}
 ABL_DROPPED = "Generation module only, conditions dropped"
 ABL_INTERACTION = "With interaction module"
 GEN_THREE = "Generated (three people)"
@@ -240,8 +239,7 @@ def build_report(result: PaperResult) -> str:
         "core/weights/EVALUATOR_CARD.md).",
         f"- Data: `{r.data.cache}` (cache version {r.data.version}), split "
         f"`{r.settings.split}`; git commit {r.git_commit}.",
-        f"- Sampling: {SOLVER_NAMES.get(r.settings.sampler, r.settings.sampler)} {r.settings.steps} steps "
-        "(the paper: 50 DDIM steps), "
+        f"- Sampling: {r.settings.sampler} (the paper: 50 DDIM steps), "
         f"guidance {r.settings.guidance}; {r.settings.replications} replications with seeds "
         f"{r.settings.seeds} (each one a new draw of crops, captions, person swaps and new "
         "generation seeds); values are mean ± 1.96·std/√n over replications. Every other sampler "
@@ -316,7 +314,7 @@ def _accuracy_text(card_meta: dict) -> str:
 
 
 # PaperSettings' fields that the command line gives under the same names
-SETTINGS_FROM_ARGS = ("split", "steps", "replications", "max_clips", "mm_prompts", "mm_repeats", "mm_times")
+SETTINGS_FROM_ARGS = ("split", "replications", "max_clips", "mm_prompts", "mm_repeats", "mm_times")
 
 
 def run(args, log=None) -> PaperResult:
@@ -324,7 +322,7 @@ def run(args, log=None) -> PaperResult:
     log, start, cache, generator = start_run(args, log)
     evaluators = load_evaluators(args.evaluator)
     guidance = args.guidance if args.guidance is not None else generator.checkpoint.config.cfg_scale
-    runner = Runner(generator, args.steps, guidance, eta=args.eta, sampler=args.sampler)
+    runner = Runner(generator, args.steps, guidance, eta=args.eta, sampler=args.sampler, quality=args.quality)
 
     n_single = len(SampleSource(cache, args.split, 1))
     pair_src = SampleSource(cache, args.split, 2)
@@ -400,7 +398,8 @@ def run(args, log=None) -> PaperResult:
             batch_sizes=batch_sizes,
             three_scenes=args.three_person_scenes,
             three_frames=args.three_person_frames,
-            sampler=args.sampler or generate.SamplerSettings().sampler,
+            steps=runner.settings().steps,
+            sampler=runner.described(),
             **{k: getattr(args, k) for k in SETTINGS_FROM_ARGS},
         ),
         counts=counts,

@@ -107,7 +107,7 @@ class PaperSettings:
     mm_times: int
     three_scenes: int
     three_frames: int
-    sampler: str = "ddim"
+    sampler: str = "DDIM"  # in words (core.eval.runner.Runner.described)
 
 
 @dataclass
@@ -163,6 +163,7 @@ class ControlSettings:
     skipped_short: int
     mean_frames: float
     steps: int
+    sampler: str  # in words (core.eval.runner.Runner.described)
     guidance: float
     strength: float
     seeds: int

@@ -37,11 +37,12 @@ class Runner:
     defaults."""
 
     generator: object
-    steps: int
+    steps: int | None  # None: the product's default (or Quality's)
     guidance: float
     strength: float = 1.0
     eta: float | None = None  # None: the product's default (SamplerSettings)
     sampler: str | None = None  # None: the product's default
+    quality: bool = False  # the paper's sampler (core.scene.SamplerSettings.quality) instead
     timers: dict[str, Timer] = field(default_factory=dict)
 
     def scene(
@@ -55,23 +56,39 @@ class Runner:
         control: tuple[bool, bool] | None = None,
     ) -> list[np.ndarray]:
         """Joints [frames, 22, 3] per person; ``paths`` as PersonSpec.path (None: free)."""
-        from ..scene import PersonSpec, SamplerSettings, SceneRequest
+        from ..scene import PersonSpec, SceneRequest
 
         paths = paths or [None] * len(texts)
         people = [PersonSpec(t, frames, path=p, seed=s) for t, p, s in zip(texts, paths, seeds, strict=True)]
-        extra = {} if self.eta is None else {"eta": self.eta}
-        if self.sampler is not None:
-            extra["sampler"] = self.sampler
+        extra = {}
         if control is not None:
             extra.update(explicit_control=control[0], implicit_control=control[1])
             extra["control_strength"] = self.strength
-        settings = SamplerSettings(steps=self.steps, guidance_scale=self.guidance, seed=seeds[0], **extra)
+        settings = self.settings(seeds[0], **extra)
         t0 = time.perf_counter()
         out = self.generator.generate(SceneRequest(people, interaction, settings))
         timer = self.timers.setdefault(what, Timer())
         timer.seconds += time.perf_counter() - t0
         timer.clips += len(people)
         return [p.positions for p in out]
+
+    def settings(self, seed: int = 0, **extra):
+        """The sampler settings every scene of the run gets (``extra`` on top)."""
+        from ..scene import SamplerSettings
+
+        chosen = {"guidance_scale": self.guidance, "seed": seed, **extra}
+        for name in ("steps", "eta", "sampler"):
+            if getattr(self, name) is not None:
+                chosen[name] = getattr(self, name)
+        return SamplerSettings.quality(**chosen) if self.quality else SamplerSettings(**chosen)
+
+    def described(self) -> str:
+        """The sampler in words, for a report: solver, steps, passes a step."""
+        s = self.settings()
+        solver = {"ddim": "DDIM", "dpm++2m": "DPM-Solver++(2M)"}.get(s.sampler, s.sampler)
+        one = self.generator.one_pass(s)
+        passes = "one pass a step (distilled student)" if one else "guidance in two passes a step"
+        return f"{'Quality: ' if self.quality else ''}{solver} {s.steps} steps, η {s.eta:g}, {passes}"
 
 
 # --- the tables ------------------------------------------------------------------------------------------
