@@ -161,6 +161,13 @@ sampler = bpy.context.scene.freemotion.sampler
 names = ("steps", "guidance_scale", "control_strength", "min_distance")
 RESULT["reset_sampler"] = [getattr(sampler, k) for k in names]
 RESULT["plan_min_distance"] = scene_run.build_plan(bpy.context.scene).request.settings.min_distance
+# Quality: the paper's sampler whatever the fast sampler's steps; the other settings kept.
+sampler.quality = True
+quality = scene_run.build_plan(bpy.context.scene).request.settings
+RESULT["plan_quality"] = [quality.sampler, quality.steps, quality.distilled, quality.min_distance]
+sampler.quality = False
+fast = scene_run.build_plan(bpy.context.scene).request.settings
+RESULT["plan_fast"] = [fast.sampler, fast.steps, fast.distilled]
 """
 
 
@@ -179,6 +186,8 @@ def test_install_and_register_twice(extension_zip, tmp_path):
     assert result["plan_precision"] == ["auto", "float32"]
     assert result["reset_sampler"] == [12, 2.5, 0.5, 0.75]
     assert result["plan_min_distance"] == 0.75
+    assert result["plan_quality"] == ["ddim", 50, False, 0.75]
+    assert result["plan_fast"] == ["dpm++2m", 12, True]
     assert result["dependencies"]["torch"] == importlib.metadata.version("torch")
 
 

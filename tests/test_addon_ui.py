@@ -246,6 +246,22 @@ def test_cli_fails_with_one_line_and_writes_nothing(tmp_path):
     assert not out.exists() and not (tmp_path / "p.png").exists() and not (tmp_path / "bvh").exists()
 
 
+def test_cli_refuses_steps_with_quality_in_one_line(tmp_path):
+    out = tmp_path / "scene.blend"
+    proc = subprocess.run(
+        [sys.executable, "-m", "freemotion_blender.cli", "--character", "a person waves", "--quality"]
+        + ["--steps", "8", "--out", str(out)],
+        cwd=REPO,
+        env=bpy_env(tmp_path / "blender_user"),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    errors = [line for line in proc.stderr.splitlines() if line.startswith("freemotion: error:")]
+    assert proc.returncode == 1 and len(errors) == 1 and "--quality" in errors[0] and "--steps" in errors[0]
+    assert not out.exists()
+
+
 PLAN = """
 import math
 
