@@ -114,8 +114,10 @@ class SamplerSettings:
     face_path: bool = True  # a steered person turns to face along its path where the path moves
     mirror_left_prompts: bool = True  # see core.generate.leads_with_left
     # The generation module reads a person's own text, the interaction module own + interaction
-    # (reference §7.4: the official code gives both the sum, which stage 1 never saw).
-    own_text_to_generation: bool = True
+    # (reference §7.4). Off: both read the sum, as the default checkpoint was trained; on, its
+    # pairs came out 5.6 m apart and two-person FID 278 against 129 (20 steps, 32 test pairs,
+    # docs/SAMPLING.md). For a checkpoint trained with ``train --stage 2 --own-text``.
+    own_text_to_generation: bool = False
     min_distance: float = 0.5  # metres kept between people's pelvises on the ground; 0: off
     # How many earlier people each person is conditioned on: the nearest (core.conditioning);
     # 0: everyone. Personal space keeps everyone apart either way.

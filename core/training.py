@@ -277,9 +277,9 @@ class Trainer:
         inter = text_module.embed(self.encoder, b.pop("interactions"), self.device)
         b = {k: v.to(self.device) for k, v in b.items()}
         b["text"] = FreeMotion.text_vector(text, inter)
-        # The generation module reads the person's own text (a student learns its teacher as the
-        # product samples it: core.scene.SamplerSettings.own_text_to_generation).
-        if self.args.stage == 2 and (self.args.own_text or self.args.distill_guidance):
+        # The generation module reads the person's own text (as core.scene.SamplerSettings.
+        # own_text_to_generation samples it); a student learns its teacher the same way.
+        if self.args.stage == 2 and self.args.own_text:
             b["individual"] = text
         return b
 

@@ -159,7 +159,7 @@ def test_a_crowd_of_32_keeps_apart_at_human_speeds(generator):
     from core.integrity import floor_gap, max_pelvis_speed, pelvis_distance
     from core.tools.bench import crowd_request
 
-    out = generator.generate(crowd_request(32, 4.0, 50, SamplerSettings().max_conditions))
+    out = generator.generate(crowd_request(32, 4.0, SamplerSettings(), SamplerSettings().max_conditions))
     assert max(max_pelvis_speed(p.positions) for p in out) <= 6.0
     assert max(floor_gap(p.positions) for p in out) <= 0.05
     close = [
