@@ -77,11 +77,11 @@ class PersonSpec:
         return self.frames + sum(a.frames for a in self.then)
 
 
-# The default samples fast: 12 steps of DPM-Solver++(2M) with fresh noise (η = 1), with the
+# The default samples fast: 16 steps of DPM-Solver++(2M) with fresh noise (η = 1), with the
 # checkpoint's guidance-distilled student where it has one, one network pass a step
 # (docs/RESULTS.md, "Fast and Quality"). Quality is the paper's sampler: 50 DDIM steps,
 # classifier-free guidance in two passes a step.
-FAST_STEPS = 12
+FAST_STEPS = 16
 QUALITY_STEPS = 50
 
 
@@ -138,6 +138,19 @@ class SamplerSettings:
     @property
     def is_quality(self) -> bool:
         return self.sampler == "ddim" and self.steps == QUALITY_STEPS and not self.distilled
+
+    @classmethod
+    def chosen(cls, quality: bool = False, steps: int | None = None, **changes) -> SamplerSettings:
+        """What a tool's ``--quality`` and ``--steps`` choose: Quality, or the default sampler
+        (with ``steps`` where given)."""
+        if quality:
+            return cls.quality(**changes)
+        return cls(**changes) if steps is None else cls(steps=steps, **changes)
+
+    def described(self) -> str:
+        """The sampler in a few words, for a report."""
+        name = {"ddim": "DDIM", "dpm++2m": "DPM-Solver++(2M)"}.get(self.sampler, self.sampler)
+        return f"{'Quality, ' if self.is_quality else ''}{name} {self.steps} steps"
 
 
 @dataclass

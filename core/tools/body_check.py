@@ -14,6 +14,7 @@ Writes ``--out`` (docs/BODY.md) and ``--json`` (docs/body.json).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -190,16 +191,18 @@ def scene_case(gen: Generator, settings: SamplerSettings, name: str) -> dict:
 SCENES = ("circle of 1", "circle of 2", "circle of 4", "salsa", "walk over", "side by side", "start at")
 
 
-def run(checkpoint: Path, seeds: int, steps: int, log=print) -> dict:
+def run(checkpoint: Path, seeds: int, base: SamplerSettings | None = None, log=print) -> dict:
     gen = Generator(checkpoint)
-    result = {"checkpoint": str(Path(checkpoint).name), "seeds": seeds, "steps": steps, "cases": {}}
+    base = base or SamplerSettings()
+    result = {"checkpoint": str(Path(checkpoint).name), "seeds": seeds, "steps": base.steps, "cases": {}}
+    result["sampler"] = base.described()
     start = time.time()
     for name, (frames, path) in PATHS.items():
-        runs = [path_case(gen, SamplerSettings(steps=steps, seed=s), frames, path) for s in range(seeds)]
+        runs = [path_case(gen, dataclasses.replace(base, seed=s), frames, path) for s in range(seeds)]
         result["cases"][f"path: {name}"] = runs
         log(f"path {name}: {[r['checks'] for r in runs]}")
     for name in SCENES:
-        runs = [scene_case(gen, SamplerSettings(steps=steps, seed=s), name) for s in range(seeds)]
+        runs = [scene_case(gen, dataclasses.replace(base, seed=s), name) for s in range(seeds)]
         result["cases"][name] = runs
         log(f"{name}: {[r['checks'] for r in runs]}")
     result["seconds"] = round(time.time() - start, 1)
@@ -217,10 +220,11 @@ def _fmt(v) -> str:
 
 
 def report(result: dict) -> str:
+    sampler = result.get("sampler", f"{result['steps']} DDIM steps")
     lines = [
         "# Body integrity",
         "",
-        f"`python -m core.tools.body_check` on `{result['checkpoint']}`, {result['steps']} DDIM steps, "
+        f"`python -m core.tools.body_check` on `{result['checkpoint']}`, {sampler}, "
         f"seeds 0..{result['seeds'] - 1}, product defaults otherwise ({result['seconds']:.0f} s).",
         'Walking prompt for paths: "' + WALK + '". Bounds: pelvis on the path ≤ '
         f"{PATH_CM:g} cm; leg length within {LEG_CM:g} cm of the same prompt without a path; lowest "
@@ -282,7 +286,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m core.tools.body_check", description=__doc__.splitlines()[0])
     p.add_argument("--checkpoint", type=Path, default=default_checkpoint())
     p.add_argument("--seeds", type=int, default=3)
-    p.add_argument("--steps", type=int, default=50)
+    p.add_argument("--steps", type=int, help="steps of the default sampler (default: the product's)")
+    p.add_argument("--quality", action="store_true", help="the paper's sampler (50 DDIM steps)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", type=Path, default=REPO / "docs" / "BODY.md")
     p.add_argument("--json", type=Path, help="default: body.json beside --out")
@@ -309,7 +314,8 @@ def main(argv=None) -> int:
     if a.report_only:
         result = json.loads(a.report_only.read_text())
     else:
-        result = run(a.checkpoint, a.seeds, a.steps, log=lambda m: print(m, file=sys.stderr, flush=True))
+        base = SamplerSettings.chosen(a.quality, a.steps)
+        result = run(a.checkpoint, a.seeds, base, log=lambda m: print(m, file=sys.stderr, flush=True))
     result["relations"] = shown
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(report(result))

@@ -1,6 +1,6 @@
 """``python -m core.tools.relations``: how generated people relate, beside real pairs.
 
-    python -m core.tools.relations [--checkpoint FILE] [--seeds 5] [--steps 50] [--json out.json]
+    python -m core.tools.relations [--checkpoint FILE] [--seeds 5] [--steps N | --quality] [--json out.json]
         [--scenes salsa greeting ...] [--threads N]
 
 Each scene of ``SCENES`` (a salsa, a greeting, a conversation, an argument, a handshake, a hug, the
@@ -15,6 +15,7 @@ pelvis and joint, bone lengths, feet on the floor).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from dataclasses import dataclass
@@ -82,14 +83,14 @@ def pelvis_speed(p: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(p[:, PELVIS, [0, 2]], axis=0), axis=-1).max() * FPS)
 
 
-def measure_scene(gen: Generator, name: str, scene: Scene, seeds: int, steps: int) -> dict:
+def measure_scene(gen: Generator, name: str, scene: Scene, seeds: int, base: SamplerSettings) -> dict:
     """Pooled figures of the scene's pairs over seeds, per seed rows and its goals."""
     per_seed, first_pairs, all_pairs, extra = [], [], [], {"bows": 0, "overlapping_pairs": 0, "fastest": 0.0}
     extra.update(fastest_joint=0.0, bone_deviation_cm=0.0, floor_gap_cm=0.0)
     frames = int(round(scene.seconds * FPS))
     for seed in range(seeds):
         people = [PersonSpec(t, frames) for t in scene.texts]
-        out = gen.generate(SceneRequest(people, scene.interaction, SamplerSettings(steps=steps, seed=seed)))
+        out = gen.generate(SceneRequest(people, scene.interaction, dataclasses.replace(base, seed=seed)))
         pos = [p.positions for p in out]
         extra["fastest"] = max(extra["fastest"], *(pelvis_speed(p) for p in pos))
         extra["fastest_joint"] = max(extra["fastest_joint"], *(integrity.max_joint_speed(p) for p in pos))
@@ -155,7 +156,8 @@ def main(argv=None) -> int:
     ap.add_argument("--checkpoint", type=Path, default=None)
     ap.add_argument("--cache", type=Path, default=Path("cache/dataset"))
     ap.add_argument("--seeds", type=int, default=5)
-    ap.add_argument("--steps", type=int, default=50)
+    ap.add_argument("--steps", type=int, help="steps of the default sampler (default: the product's)")
+    ap.add_argument("--quality", action="store_true", help="the paper's sampler (50 DDIM steps)")
     ap.add_argument("--scenes", nargs="*", default=list(SCENES), choices=list(SCENES))
     ap.add_argument("--threads", type=int, default=0)
     ap.add_argument("--json", type=Path, default=None)
@@ -170,7 +172,8 @@ def main(argv=None) -> int:
     )
     results = {}
     for name in args.scenes:
-        results[name] = measure_scene(gen, name, SCENES[name], args.seeds, args.steps)
+        base = SamplerSettings.chosen(args.quality, args.steps)
+        results[name] = measure_scene(gen, name, SCENES[name], args.seeds, base)
         print(f"{name}: {'pass' if results[name]['passed'] else 'FAIL'}", file=sys.stderr, flush=True)
     print(report(results, reference))
     if args.json:

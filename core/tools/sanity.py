@@ -153,7 +153,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m core.tools.sanity", description=__doc__)
     p.add_argument("--checkpoint", default=str(default_checkpoint()))
     p.add_argument("--seeds", type=int, default=5)
-    p.add_argument("--steps", type=int, default=50)
+    p.add_argument("--steps", type=int, help="steps of the default sampler (default: the product's)")
+    p.add_argument("--quality", action="store_true", help="the paper's sampler (50 DDIM steps)")
     p.add_argument("--precision", choices=PRECISIONS, default="auto", help="the denoiser's float type")
     p.add_argument("--json", help="also write the results here")
     p.add_argument("--cache", type=Path, default=Path("cache/dataset"), help="real pairs to compare with")
@@ -163,7 +164,9 @@ def main(argv=None) -> int:
     )
     args = p.parse_args(argv)
     gen = Generator(args.checkpoint)
-    base = SamplerSettings(args.steps, precision=args.precision, mirror_left_prompts=not args.no_mirror)
+    base = SamplerSettings.chosen(
+        args.quality, args.steps, precision=args.precision, mirror_left_prompts=not args.no_mirror
+    )
     print(f"precision {args.precision}: {resolve(args.precision)}", flush=True)
     report = {}
     for name, check in CHECKS.items():
