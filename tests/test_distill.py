@@ -15,7 +15,7 @@ from core.model.checkpoint import CheckpointMismatch, load_checkpoint, save_chec
 from core.model.diffusion import cosine_schedule
 from core.model.distill import guidance_distillation_loss
 from core.model.sampler import guided_denoiser
-from core.scene import PersonSpec, SamplerSettings, SceneRequest
+from core.scene import FAST_STEPS, PersonSpec, SamplerSettings, SceneRequest
 from tests.model_inputs import randomized
 
 
@@ -121,6 +121,11 @@ def test_quality_is_the_papers_sampler():
     q = SamplerSettings.quality(seed=3)
     assert (q.sampler, q.steps, q.distilled, q.seed) == ("ddim", 50, False, 3) and q.is_quality
     assert not SamplerSettings().is_quality and SamplerSettings().distilled
+    # A tool's --quality / --steps.
+    assert SamplerSettings.chosen(True, None, seed=2) == SamplerSettings.quality(seed=2)
+    assert SamplerSettings.chosen(False, 8).steps == 8 and SamplerSettings.chosen().steps == FAST_STEPS
+    assert SamplerSettings.quality().described() == "Quality, DDIM 50 steps"
+    assert SamplerSettings().described() == f"DPM-Solver++(2M) {FAST_STEPS} steps"
 
 
 def test_an_unknown_sampler_is_refused_before_any_work(tiny_checkpoint):
