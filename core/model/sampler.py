@@ -26,6 +26,17 @@ def ddim_timesteps(num_train_steps: int, steps: int) -> list[int]:
     return [i * num_train_steps // steps for i in reversed(range(steps))]
 
 
+def _predicted(denoise, x, i: int, t: int, steps: int, x0_hook, callback) -> torch.Tensor:
+    """Step i's x̂0 at index t as every sampler takes it: the network's, then the hook's edit;
+    the callback sees it (and may raise to stop)."""
+    x0 = denoise(x, torch.full((x.shape[0],), t, dtype=torch.long, device=x.device))
+    if x0_hook is not None:
+        x0 = x0_hook(x0, i, t)
+    if callback is not None:
+        callback(i, steps, x0)
+    return x0
+
+
 @torch.no_grad()
 def ddim_sample(
     denoise: Denoise,
@@ -48,11 +59,7 @@ def ddim_sample(
     kept = ddim_timesteps(schedule.num_steps, steps)
     x, x0 = noise, noise
     for i, t in enumerate(kept):
-        x0 = denoise(x, torch.full((x.shape[0],), t, dtype=torch.long, device=x.device))
-        if x0_hook is not None:
-            x0 = x0_hook(x0, i, t)
-        if callback is not None:
-            callback(i, steps, x0)
+        x0 = _predicted(denoise, x, i, t, steps, x0_hook, callback)
         a_t = alphas[t]
         a_prev = alphas[kept[i + 1]] if i + 1 < steps else 1.0
         eps = (x - math.sqrt(a_t) * x0) / math.sqrt(1 - a_t)
@@ -89,11 +96,7 @@ def dpm_solver_sample(
     kept = ddim_timesteps(schedule.num_steps, steps)
     x, x0, previous, h_prev = noise, noise, None, None
     for i, t in enumerate(kept):
-        x0 = denoise(x, torch.full((x.shape[0],), t, dtype=torch.long, device=x.device))
-        if x0_hook is not None:
-            x0 = x0_hook(x0, i, t)
-        if callback is not None:
-            callback(i, steps, x0)
+        x0 = _predicted(denoise, x, i, t, steps, x0_hook, callback)
         if i + 1 == steps:
             break
         a_t, a_next = alphas[t], alphas[kept[i + 1]]
