@@ -77,7 +77,7 @@ class PersonSpec:
         return self.frames + sum(a.frames for a in self.then)
 
 
-# The default samples fast: 16 steps of DPM-Solver++(2M) with fresh noise (η = 1), with the
+# The default samples fast: 16 DDIM steps with fresh noise (η = 1), with the
 # checkpoint's guidance-distilled student where it has one, one network pass a step
 # (docs/RESULTS.md, "Fast and Quality"). Quality is the paper's sampler: 50 DDIM steps,
 # classifier-free guidance in two passes a step.
@@ -88,8 +88,9 @@ QUALITY_STEPS = 50
 @dataclass
 class SamplerSettings:
     steps: int = FAST_STEPS
-    # The solver (core.model.sampler.SAMPLERS): "dpm++2m" (DPM-Solver++) or "ddim" (the paper's).
-    sampler: str = "dpm++2m"
+    # The solver (core.model.sampler.SAMPLERS): "ddim" (the paper's) or "dpm++2m" (DPM-Solver++:
+    # as good at 16 steps, but one salsa seed in eight rose 2.2 m/s, docs/SAMPLING.md).
+    sampler: str = "ddim"
     # Sample with the checkpoint's guidance-distilled student where it has one (one network pass
     # a step instead of two; core.model.distill); the guidance it folds in must be the one asked,
     # else (and for a checkpoint without a student) guidance takes two passes.

@@ -187,7 +187,7 @@ def test_install_and_register_twice(extension_zip, tmp_path):
     assert result["reset_sampler"] == [12, 2.5, 0.5, 0.75]
     assert result["plan_min_distance"] == 0.75
     assert result["plan_quality"] == ["ddim", 50, False, 0.75]
-    assert result["plan_fast"] == ["dpm++2m", 12, True]  # the scene's steps, reset from the preferences
+    assert result["plan_fast"] == ["ddim", 12, True]  # the scene's steps, reset from the preferences
     assert result["dependencies"]["torch"] == importlib.metadata.version("torch")
 
 

@@ -125,7 +125,7 @@ def test_quality_is_the_papers_sampler():
     assert SamplerSettings.chosen(True, None, seed=2) == SamplerSettings.quality(seed=2)
     assert SamplerSettings.chosen(False, 8).steps == 8 and SamplerSettings.chosen().steps == FAST_STEPS
     assert SamplerSettings.quality().described() == "Quality, DDIM 50 steps"
-    assert SamplerSettings().described() == f"DPM-Solver++(2M) {FAST_STEPS} steps"
+    assert SamplerSettings().described() == f"DDIM {FAST_STEPS} steps"
 
 
 def test_an_unknown_sampler_is_refused_before_any_work(tiny_checkpoint):
