@@ -85,10 +85,9 @@ class Runner:
     def described(self) -> str:
         """The sampler in words, for a report: solver, steps, passes a step."""
         s = self.settings()
-        solver = {"ddim": "DDIM", "dpm++2m": "DPM-Solver++(2M)"}.get(s.sampler, s.sampler)
         one = self.generator.one_pass(s)
         passes = "one pass a step (distilled student)" if one else "guidance in two passes a step"
-        return f"{'Quality: ' if self.quality else ''}{solver} {s.steps} steps, η {s.eta:g}, {passes}"
+        return f"{s.described()}, η {s.eta:g}, {passes}"
 
 
 # --- the tables ------------------------------------------------------------------------------------------

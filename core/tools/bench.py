@@ -64,14 +64,6 @@ def run_scene(gen: Generator, people: int, seconds: float, settings: SamplerSett
     return per_person_seconds(gen, request)
 
 
-def mode_settings(quality: bool, steps: int | None, precision: str) -> SamplerSettings:
-    """The product's default sampler (``steps`` if given) or Quality, in ``precision``."""
-    if quality:
-        return SamplerSettings.quality(seed=0, precision=precision)
-    extra = {} if steps is None else {"steps": steps}
-    return SamplerSettings(seed=0, precision=precision, **extra)
-
-
 CROWD_PROMPTS = (
     "a person walks forward",
     "a person waves with the right hand",
@@ -179,16 +171,21 @@ def main(argv=None) -> int:
         f"model {args.checkpoint}: {params / 1e6:.1f} M parameters, torch threads {torch.get_num_threads()}, "
         f"precision {args.precision} = {dtype_name}"
     )
+
+    def chosen(quality: bool, precision: str) -> SamplerSettings:
+        """The default sampler (``--steps`` where given) or Quality, in ``precision``."""
+        return SamplerSettings.chosen(quality, args.steps, seed=0, precision=precision)
+
     for precision in {args.precision, "float32"}:  # warm up: text encoder, allocator, the model's copies
-        run_scene(gen, 1, 1.0, mode_settings(False, 2, precision))
-        run_scene(gen, 1, 1.0, dataclasses.replace(mode_settings(True, None, precision), steps=2))
+        run_scene(gen, 1, 1.0, dataclasses.replace(chosen(False, precision), steps=2))
+        run_scene(gen, 1, 1.0, dataclasses.replace(chosen(True, precision), steps=2))
     if args.crowd:
         sizes = [8, 16, 32] if args.people == [1, 2, 4] else args.people
-        settings = mode_settings(args.quality, args.steps, args.precision)
+        settings = chosen(args.quality, args.precision)
         crowd_bench(gen, sizes, settings, args.everyone, max(1, args.repeats))
         return 0
     frames = int(args.seconds * layout.FPS)
-    default = mode_settings(False, args.steps, args.precision)
+    default = chosen(False, args.precision)
     one_pass = gen.one_pass(default)
     passes = "one pass a step (distilled student)" if one_pass else "two passes a step (no student)"
     print(f"default: {default.sampler} {default.steps} steps, {passes}; Quality: ddim 50 steps, two passes")
@@ -201,11 +198,11 @@ def main(argv=None) -> int:
         fast = run_scene(gen, n, args.seconds, default)
         full = fast
         if dtype != torch.float32:
-            full = run_scene(gen, n, args.seconds, mode_settings(False, args.steps, "float32"))
-        quality = run_scene(gen, n, args.seconds, mode_settings(True, None, args.precision))
+            full = run_scene(gen, n, args.seconds, chosen(False, "float32"))
+        quality = run_scene(gen, n, args.seconds, chosen(True, args.precision))
         naive = ""
         if args.baseline:
-            slow = run_scene(NaiveBaseline(gen), n, args.seconds, mode_settings(True, None, "float32"))
+            slow = run_scene(NaiveBaseline(gen), n, args.seconds, chosen(True, "float32"))
             naive = f" {sum(slow):>8.2f}"
         ratios = " ".join(f"{f / fast[0]:.2f}" for f in fast)
         print(
