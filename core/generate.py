@@ -346,23 +346,20 @@ class Generator:
             kwargs.update(hint=hint[None], hint_mask=hint_mask[None])
         fast = resolve(settings.precision, self.device)
         distilled = self.one_pass(settings)
-        # The conditioning per dtype and batch size (a guide may call with one half or both), cast
-        # once per person.
-        casts: dict[tuple[torch.dtype, int], dict] = {}
+        casts: dict[torch.dtype, dict] = {}  # the conditioning per dtype, cast once per person
 
         def run(x, t, text, **conditioning):  # the sampler's state stays float32
             # The final step, whose prediction is the result, always runs in float32: bfloat16
             # keeps 8 bits of a normalised global position, centimetres of jitter from frame to
             # frame (foot skating). Every earlier step's rounding is noise the next step removes.
             dtype = fast if int(t.max()) >= FULL_PRECISION_BELOW else torch.float32
-            key = (dtype, x.shape[0])
-            if key not in casts:  # every call of one person brings the same conditioning
-                casts[key] = {
+            if dtype not in casts:  # every call of one person brings the same conditioning
+                casts[dtype] = {
                     k: v.to(dtype) if v is not None and v.is_floating_point() else v
                     for k, v in conditioning.items()
                 }
             model = self.model_in(dtype, distilled)
-            return model(x.to(dtype), t, text.to(dtype), **casts[key]).float()
+            return model(x.to(dtype), t, text.to(dtype), **casts[dtype]).float()
 
         if distilled:  # the guidance is in the student's weights: one pass a step
 

@@ -262,6 +262,8 @@ class Trainer:
         Python process assembling crops); each worker draws with its own seed."""
         if not self.args.loader_workers:
             return None
+        if self.singles is not None:  # the workers would draw pairs only
+            raise SystemExit("--distill-guidance draws its batches in the loop: leave --loader-workers at 0")
         loader = torch.utils.data.DataLoader(
             _Batches(self.data, self.args, self.normalizer, self.step),
             batch_size=None,
